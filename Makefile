@@ -1,0 +1,31 @@
+# One-command set-up: `make run` (the app on its defaults) and `make test` (the whole suite).
+PY ?= python3
+VENV := .venv
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.installed
+
+.PHONY: setup run teach test bench clean
+
+$(STAMP): pyproject.toml
+	$(PY) -m venv $(VENV)
+	$(BIN)/pip install --quiet --upgrade pip
+	$(BIN)/pip install --quiet -e '.[test]'
+	touch $(STAMP)
+
+setup: $(STAMP)
+
+run: setup
+	$(BIN)/contour-teach serve
+
+teach: setup
+	$(BIN)/contour-teach teach --out out/path.json --plot out/path.png
+
+test: setup
+	bash scripts/ensure-chromium
+	$(BIN)/python -m pytest -q
+
+bench: setup
+	for b in bench/*.py; do $(BIN)/python $$b || exit 1; done
+
+clean:
+	rm -rf $(VENV) data out

@@ -1,0 +1,219 @@
+"""Every default in one place: robot figures, sensor presets and teaching parameters (mm/deg at the edge)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field, fields, replace
+from typing import Any
+
+
+class ConfigError(ValueError):
+    """A parameter outside its allowed range; the message names the field and the range."""
+
+    def __init__(self, field_name: str, message: str):
+        super().__init__(f"{field_name}: {message}")
+        self.field = field_name
+        self.message = message
+
+
+# --- the robot: Adept Cobra s600 public figures (GUIDE §2) -------------------------------------
+
+
+@dataclass(frozen=True, kw_only=True)
+class RobotConfig:
+    """Adept Cobra s600 geometry, limits and speeds. Lengths [mm], angles [deg]."""
+
+    link1_mm: float = 325.0
+    link2_mm: float = 275.0
+    j1_limit_deg: float = 105.0
+    j2_limit_deg: float = 150.0
+    j3_stroke_mm: float = 210.0
+    j4_limit_deg: float = 360.0
+    # Height of the J4 flange above the table when the quill is fully up (J3 = 0).
+    flange_top_z_mm: float = 342.0
+    # Joint speed limits from the datasheet: J1, J2 [deg/s], J3 [mm/s], J4 [deg/s].
+    speed_limits: tuple[float, float, float, float] = (386.0, 720.0, 1100.0, 1200.0)
+    # Accelerations are not on the sheet: we let each joint reach full speed in 0.15 s.
+    accel_time_s: float = 0.15
+
+    def joint_limits(self) -> list[tuple[float, float]]:
+        """Joint ranges in the units above: deg, deg, mm, deg."""
+        return [
+            (-self.j1_limit_deg, self.j1_limit_deg),
+            (-self.j2_limit_deg, self.j2_limit_deg),
+            (0.0, self.j3_stroke_mm),
+            (-self.j4_limit_deg, self.j4_limit_deg),
+        ]
+
+
+COBRA_S600 = RobotConfig()
+
+
+# --- the smart tool ------------------------------------------------------------------------------
+
+SDD_RANGE_MM = (1.0, 5.0)
+DX_RANGE_MM = (5.0, 40.0)
+SR_RANGE_MM = (5.0, 30.0)
+
+
+@dataclass(frozen=True, kw_only=True)
+class SensorPreset:
+    """How a simulated proximity switch deviates from an ideal one (fractions of the switch distance)."""
+
+    name: str
+    hysteresis_frac: float  # switches off only beyond switch distance * (1 + hysteresis)
+    repeat_sigma_frac: float  # 1-sigma jitter of the switching point at each read
+
+
+SENSOR_PRESETS: dict[str, SensorPreset] = {
+    "ideal": SensorPreset(name="ideal", hysteresis_frac=0.0, repeat_sigma_frac=0.0),
+    # Typical inductive switch (GUIDE §3): 10 % hysteresis, repeat accuracy ~2 % (taken as 2 sigma).
+    "inductive": SensorPreset(name="inductive", hysteresis_frac=0.10, repeat_sigma_frac=0.01),
+}
+
+
+@dataclass(frozen=True, kw_only=True)
+class ToolConfig:
+    """The dual-sensor smart tool. sdd_mm: sensing distance difference; dx_mm: sensor spacing;
+    sr_mm: sensing range of sensor 1 (sensor 2 switches at sr_mm - sdd_mm)."""
+
+    sdd_mm: float = 2.21
+    dx_mm: float = 10.0
+    sr_mm: float = 15.0
+    preset: str = "ideal"
+    # Length from the J4 flange down to the sensor faces (the TCP is sensor 1's face centre).
+    length_mm: float = 120.0
+    sensor_radius_mm: float = 6.0  # an M12 proximity switch
+
+    def validate(self) -> "ToolConfig":
+        _check_range("tool.sdd_mm", self.sdd_mm, SDD_RANGE_MM)
+        _check_range("tool.dx_mm", self.dx_mm, DX_RANGE_MM)
+        _check_range("tool.sr_mm", self.sr_mm, SR_RANGE_MM)
+        if self.sr_mm - self.sdd_mm < 2.0:
+            raise ConfigError("tool.sdd_mm", f"sensor 2 would switch at {self.sr_mm - self.sdd_mm:.2f} mm; "
+                              "keep sr_mm - sdd_mm >= 2 mm")
+        if self.preset not in SENSOR_PRESETS:
+            raise ConfigError("tool.preset", f"unknown preset {self.preset!r}; allowed: {sorted(SENSOR_PRESETS)}")
+        return self
+
+    @property
+    def sensor_preset(self) -> SensorPreset:
+        return SENSOR_PRESETS[self.preset]
+
+
+@dataclass(frozen=True, kw_only=True)
+class PathConfig:
+    """The line to teach along. start_mm: where the contour starts (x, y on the table; None = the
+    workpiece's own start); yaw_deg: direction of travel in the X-Y plane (None = the workpiece's);
+    length_mm: contour length; margin_mm: skipped at both ends; step_mm: None = SDD;
+    approach_height_mm: TCP height above the table where the approach starts (None = part top + SR + 20)."""
+
+    start_mm: tuple[float, float] | None = None
+    yaw_deg: float | None = None
+    length_mm: float = 80.0
+    margin_mm: float = 0.5
+    step_mm: float | None = None
+    approach_height_mm: float | None = None
+    max_steps: int = 400
+    min_clearance_mm: float = 1.0
+
+    def validate(self) -> "PathConfig":
+        if self.start_mm is not None:
+            if len(self.start_mm) != 2 or not all(math.isfinite(v) for v in self.start_mm):
+                raise ConfigError("path.start_mm", "give two finite numbers [x, y] in mm")
+        if self.yaw_deg is not None:
+            _check_range("path.yaw_deg", self.yaw_deg, (-360.0, 360.0))
+        _check_range("path.length_mm", self.length_mm, (1.0, 500.0))
+        _check_range("path.margin_mm", self.margin_mm, (0.0, 10.0))
+        if 2 * self.margin_mm >= self.length_mm:
+            raise ConfigError("path.margin_mm", "the margins at both ends leave nothing to teach; "
+                              f"keep margin_mm < length_mm / 2 = {self.length_mm / 2:.1f}")
+        if self.step_mm is not None:
+            _check_range("path.step_mm", self.step_mm, (0.2, 10.0))
+        if self.approach_height_mm is not None:
+            _check_range("path.approach_height_mm", self.approach_height_mm, (5.0, 220.0))
+        _check_range("path.max_steps", self.max_steps, (1, 5000))
+        _check_range("path.min_clearance_mm", self.min_clearance_mm, (0.0, 10.0))
+        return self
+
+
+@dataclass(frozen=True, kw_only=True)
+class PhysicsConfig:
+    """MuJoCo settings (SI): timestep [s], settling tolerances, how often the frame callback runs."""
+
+    timestep_s: float = 0.001
+    frame_interval_s: float = 0.01
+    settle_tol_rad: float = 2e-6
+    settle_tol_m: float = 1e-6
+    settle_vel: float = 1e-4
+    settle_timeout_s: float = 0.5
+
+
+@dataclass(frozen=True, kw_only=True)
+class TeachConfig:
+    """One teaching session: the part, the tool, the line, the algorithm and the seed."""
+
+    workpiece_id: str = "semicircle"
+    tool: ToolConfig = field(default_factory=ToolConfig)
+    path: PathConfig = field(default_factory=PathConfig)
+    algorithm: str = "dual_sensor"
+    seed: int = 0
+    physics: PhysicsConfig = field(default_factory=PhysicsConfig)
+
+    def validate(self) -> "TeachConfig":
+        self.tool.validate()
+        self.path.validate()
+        from sim.algorithms import ALGORITHMS  # late import: algorithms depends on config
+
+        if self.algorithm not in ALGORITHMS:
+            raise ConfigError("algorithm", f"unknown algorithm {self.algorithm!r}; allowed: {sorted(ALGORITHMS)}")
+        if not isinstance(self.seed, int) or self.seed < 0:
+            raise ConfigError("seed", "give a non-negative integer")
+        return self
+
+    @property
+    def step_mm(self) -> float:
+        return self.path.step_mm if self.path.step_mm is not None else self.tool.sdd_mm
+
+    def to_dict(self) -> dict[str, Any]:
+        d = asdict(self)
+        d.pop("physics")
+        if d["path"]["start_mm"] is not None:
+            d["path"]["start_mm"] = list(d["path"]["start_mm"])
+        return d
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any] | None) -> "TeachConfig":
+        """Build from plain JSON-like data (unknown keys are an error that names them)."""
+        data = dict(data or {})
+        tool = _sub(ToolConfig, data.pop("tool", None) or {}, "tool")
+        path_d = dict(data.pop("path", None) or {})
+        if path_d.get("start_mm") is not None:
+            path_d["start_mm"] = tuple(float(v) for v in path_d["start_mm"])
+        path = _sub(PathConfig, path_d, "path")
+        top = {f.name for f in fields(cls)} - {"tool", "path", "physics"}
+        unknown = set(data) - top
+        if unknown:
+            raise ConfigError(sorted(unknown)[0], f"unknown field; allowed: {sorted(top)}")
+        return cls(tool=tool, path=path, **data).validate()
+
+    def with_changes(self, **kw: Any) -> "TeachConfig":
+        return replace(self, **kw)
+
+
+def _sub(kind: type, data: dict[str, Any], prefix: str):
+    names = {f.name for f in fields(kind)}
+    unknown = set(data) - names
+    if unknown:
+        raise ConfigError(f"{prefix}.{sorted(unknown)[0]}", f"unknown field; allowed: {sorted(names)}")
+    return kind(**{k: v for k, v in data.items() if v is not None})
+
+
+def _check_range(name: str, value: Any, bounds: tuple[float, float]) -> None:
+    lo, hi = bounds
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise ConfigError(name, f"{value!r} is not a number; allowed range {lo:g} to {hi:g}") from None
+    if not math.isfinite(v) or not lo <= v <= hi:
+        raise ConfigError(name, f"{value!r} is out of range; allowed range {lo:g} to {hi:g}")

@@ -1,0 +1,106 @@
+"""Moving the arm under MuJoCo physics: joint-space quintic moves limited by the Cobra's speeds, then settling.
+
+The position actuators track a reference that follows a quintic (zero velocity and acceleration at
+both ends) whose duration is set by the slowest joint against its speed and acceleration limits.
+The caller sees the state through `on_frame(sim_time_s)` every `frame_interval_s` of simulated time.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Callable
+
+import mujoco
+import numpy as np
+
+from sim.config import COBRA_S600, PhysicsConfig, RobotConfig
+from sim.robot import joints_from_qpos, qpos_from_joints
+
+# Peak velocity and acceleration of s(t) = 10t^3 - 15t^4 + 6t^5 on [0, 1], per unit move and unit time.
+QUINTIC_PEAK_VEL = 1.875
+QUINTIC_PEAK_ACC = 5.7735
+MIN_MOVE_S = 0.01
+
+FrameCallback = Callable[[float], None]
+
+
+class SettleTimeout(RuntimeError):
+    """The arm did not come to rest within the configured time."""
+
+
+def quintic(tau: np.ndarray) -> np.ndarray:
+    """Normalised quintic position profile on tau in [0, 1]."""
+    t = np.clip(tau, 0.0, 1.0)
+    return t * t * t * (10.0 + t * (-15.0 + 6.0 * t))
+
+
+def move_duration_s(dq_si: np.ndarray, robot: RobotConfig = COBRA_S600) -> float:
+    """Shortest quintic duration for a joint move dq (rad, m) that respects every joint's limits."""
+    vmax = np.array([math.radians(robot.speed_limits[0]), math.radians(robot.speed_limits[1]),
+                     robot.speed_limits[2] / 1000.0, math.radians(robot.speed_limits[3])])
+    amax = vmax / robot.accel_time_s
+    d = np.abs(dq_si)
+    t = np.maximum(QUINTIC_PEAK_VEL * d / vmax, np.sqrt(QUINTIC_PEAK_ACC * d / amax))
+    return max(MIN_MOVE_S, float(np.max(t)))
+
+
+class ArmDriver:
+    """Drives the four position actuators of a compiled scene through joint-space moves."""
+
+    def __init__(self, model: mujoco.MjModel, data: mujoco.MjData, physics: PhysicsConfig = PhysicsConfig(),
+                 robot: RobotConfig = COBRA_S600):
+        self.model, self.data = model, data
+        self.physics, self.robot = physics, robot
+        self.dt = model.opt.timestep
+        self.frame_steps = max(1, int(round(physics.frame_interval_s / self.dt)))
+        self.steps_taken = 0
+
+    def joints(self) -> np.ndarray:
+        """Measured joints [j1_deg, j2_deg, j3_mm, j4_deg] (the controller's HERE)."""
+        return joints_from_qpos(self.data.qpos[:4])
+
+    def move_joints(self, q_target: np.ndarray, on_frame: FrameCallback | None = None) -> float:
+        """Quintic move to q_target [deg, deg, mm, deg] from the current reference, then settle.
+
+        Returns the simulated seconds the move took."""
+        start_ref = self.data.ctrl[:4].copy()
+        goal = qpos_from_joints(q_target)
+        duration = move_duration_s(goal - start_ref, self.robot)
+        n = int(math.ceil(duration / self.dt))
+        tau = np.arange(1, n + 1) * (self.dt / duration)
+        # The whole reference is computed at once: the stepping loop only copies a row per step.
+        ref = start_ref + np.outer(quintic(tau), goal - start_ref)
+        t0 = self.data.time
+        m, d = self.model, self.data
+        ctrl = d.ctrl
+        for k in range(n):
+            ctrl[:4] = ref[k]
+            mujoco.mj_step(m, d)
+            if on_frame is not None and (k + 1) % self.frame_steps == 0:
+                on_frame(d.time)
+        self.steps_taken += n
+        self.settle(goal, on_frame)
+        return d.time - t0
+
+    def settle(self, goal: np.ndarray, on_frame: FrameCallback | None = None) -> None:
+        """Hold the goal until the joints are within tolerance and at rest (SettleTimeout otherwise)."""
+        m, d, p = self.model, self.data, self.physics
+        d.ctrl[:4] = goal
+        tol = np.array([p.settle_tol_rad, p.settle_tol_rad, p.settle_tol_m, p.settle_tol_rad * 10])
+        chunk = 5
+        limit = int(p.settle_timeout_s / self.dt)
+        done = 0
+        while True:
+            err = np.abs(d.qpos[:4] - goal)
+            if np.all(err <= tol) and np.max(np.abs(d.qvel[:4])) <= p.settle_vel:
+                break
+            if done >= limit:
+                raise SettleTimeout(f"the arm did not settle within {p.settle_timeout_s} s "
+                                    f"(joint error {err.tolist()})")
+            mujoco.mj_step(m, d, nstep=chunk)
+            done += chunk
+            if on_frame is not None and done % self.frame_steps == 0:
+                on_frame(d.time)
+        self.steps_taken += done
+        # Sensors and site poses for the state at rest.
+        mujoco.mj_forward(m, d)

@@ -1,0 +1,288 @@
+"""The teaching engine: approach, then follow the contour by the chosen algorithm, one physics move at a time.
+
+A session runs the paper's programming phase on the simulated arm. Every move is a drive transform
+D(i+1) composed onto P(i) (Eq. 10), turned into the flange pose T4 (Eq. 9), solved by IK and executed
+under MuJoCo physics until the arm settles; the two sensors are then read at rest and decide the next
+move. `step()` does one move (for a live, pausable caller), `run()` goes to the end.
+
+Knot fields (mm, deg): `i`; `s_mm` (measured TCP along the path from the contour start); the TCP
+`x_mm y_mm z_mm yaw_deg` from the simulated joints (like V+'s HERE); `commanded` (the pose asked
+for); `joints` [j1_deg, j2_deg, j3_mm, j4_deg]; `s1`, `s2` read at rest at the knot (and `s1_v`,
+`s2_v` in volts); `mode`, the move that brought the tool there (approach / descend / flat /
+ascend); `drive` and `t4` (4x4); `slope` and `slope_deg` of the segment from the previous knot;
+`surface_z_mm` = TCP z minus the sensing stand-off SR (sensor 1 switches on when the surface is SR
+below its face, the TCP), the traced height z_i; `truth_z_mm` (w_i) and `error_mm` (eps_i = w_i - z_i).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, Callable
+
+import mujoco
+import numpy as np
+
+from sim.algorithms import make_algorithm
+from sim.config import COBRA_S600, TeachConfig
+from sim.kinematics import UnreachableError, fk, ik
+from sim.metrics import tracking_metrics
+from sim.motion import ArmDriver, SettleTimeout
+from sim.robot import GROUP_WORKPIECE, SENSOR_SITES, build_scene, home_data
+from sim.sensors import ProximitySwitch
+from sim.transforms import compose, drive_transform, pose_of, t4, tool_transform, trans, workobject_frame
+from sim.workpieces import Workpiece, make_builtin
+
+PATH_FORMAT = "contour-teach/path@1"
+
+
+class TeachFault(RuntimeError):
+    """The session stopped itself: `kind` is clearance, unreachable, max_steps or settle."""
+
+    def __init__(self, kind: str, message: str):
+        super().__init__(f"{kind}: {message}")
+        self.kind = kind
+        self.message = message
+
+
+class TeachSession:
+    """One teaching run on the simulated arm (see the module docstring for the knot fields)."""
+
+    def __init__(self, config: TeachConfig, workpiece: Workpiece | None = None,
+                 on_frame: Callable[["TeachSession"], None] | None = None):
+        self.config = config.validate()
+        self.workpiece = workpiece if workpiece is not None else make_builtin(config.workpiece_id)
+        tool, path = config.tool, config.path
+        self.model = build_scene(self.workpiece.mesh, tool=tool, physics=config.physics)
+        self.data = home_data(self.model)
+        self.driver = ArmDriver(self.model, self.data, config.physics)
+        self.on_frame = on_frame
+        self.algorithm = make_algorithm(config.algorithm)
+        rng = np.random.default_rng(config.seed)
+        preset = tool.sensor_preset
+        self.switches = (ProximitySwitch(tool.sr_mm, preset, rng),
+                         ProximitySwitch(tool.sr_mm - tool.sdd_mm, preset, rng))
+        self.start_xy = tuple(path.start_mm) if path.start_mm is not None else self.workpiece.contour_start_mm
+        self.yaw_deg = path.yaw_deg if path.yaw_deg is not None else self.workpiece.yaw_deg
+        self.step_mm = config.step_mm
+        self.approach_z_mm = (path.approach_height_mm if path.approach_height_mm is not None
+                              else self.workpiece.top_mm + tool.sr_mm + 20.0)
+        self.c_wo = workobject_frame(self.start_xy, self.yaw_deg)
+        self.tool_t = tool_transform(tool.length_mm)
+        self.p = trans(path.margin_mm, 0.0, self.approach_z_mm)  # P(0), the TCP in the path frame
+        self.travel_mm = path.length_mm - 2.0 * path.margin_mm
+        self.phase = "start"  # start -> approach -> follow -> done
+        self.mode = "approach"
+        self.s1 = self.s2 = False
+        self.knots: list[dict[str, Any]] = []
+        self.moves = 0
+        self.fault: TeachFault | None = None
+        self._geomgroup = np.zeros(6, dtype=np.uint8)
+        self._geomgroup[GROUP_WORKPIECE] = 1
+        self._sensor_ids = [self.model.sensor(f"range{k}").id for k in (1, 2)]
+        self._site_ids = [self.model.site(s).id for s in SENSOR_SITES]
+        self._geomid = np.zeros(1, dtype=np.int32)
+
+    # --- public ------------------------------------------------------------------------------
+
+    @property
+    def done(self) -> bool:
+        return self.phase == "done"
+
+    @property
+    def time_s(self) -> float:
+        return float(self.data.time)
+
+    @property
+    def progress(self) -> float:
+        """0..1: the approach fills the first tenth, the travel along the contour the rest."""
+        if self.phase == "start":
+            return 0.0
+        if self.phase == "done":
+            return 1.0
+        if self.phase == "approach":
+            span = max(self.approach_z_mm - self.workpiece.top_mm - self.config.tool.sr_mm, 1e-9)
+            return 0.1 * min(1.0, max(0.0, (self.approach_z_mm - self.p[2, 3]) / span))
+        return 0.1 + 0.9 * min(1.0, (self.p[0, 3] - self.config.path.margin_mm) / self.travel_mm)
+
+    def step(self) -> dict[str, Any] | None:
+        """One move under physics; returns the knot it recorded, if any. Faults end the session."""
+        if self.done:
+            return None
+        try:
+            return self._step()
+        except TeachFault as fault:
+            self.fault = fault
+            self.phase = "done"
+            return None
+
+    def run(self) -> dict[str, Any]:
+        """Step to the end and return the path document."""
+        while not self.done:
+            self.step()
+        return self.document()
+
+    def metrics(self) -> dict[str, Any]:
+        k = self.knots
+        return tracking_metrics([q["truth_z_mm"] for q in k], [q["surface_z_mm"] for q in k],
+                                [q["s_mm"] for q in k])
+
+    def document(self) -> dict[str, Any]:
+        """The path document: the one format for the CLI, the API and the exports."""
+        params = self.config.to_dict()
+        params["path"].update(start_mm=[float(v) for v in self.start_xy], yaw_deg=float(self.yaw_deg),
+                              step_mm=float(self.step_mm), approach_height_mm=float(self.approach_z_mm))
+        return {
+            "format": PATH_FORMAT,
+            "params": params,
+            "workpiece": self.workpiece.describe(),
+            "knots": self.knots,
+            "metrics": self.metrics(),
+            "fault": None if self.fault is None else {"kind": self.fault.kind, "message": self.fault.message},
+            "sim_time_s": self.time_s,
+            "physics_steps": self.driver.steps_taken,
+        }
+
+    def beams_mm(self) -> list[tuple[np.ndarray, np.ndarray, bool]]:
+        """For each sensor: beam start and end [mm] (the hit point, or SR long if nothing is near) and state."""
+        out = []
+        for sw, sid, site in zip(self.switches, self._sensor_ids, self._site_ids):
+            start = self.data.site_xpos[site] * 1000.0
+            direction = -self.data.site_xmat[site].reshape(3, 3)[:, 2] * -1.0
+            dist = float(self.data.sensordata[self.model.sensor_adr[sid]]) * 1000.0
+            length = dist if 0.0 <= dist <= 2.0 * self.config.tool.sr_mm else sw.switch_mm
+            out.append((start, start + direction * length, sw.state))
+        return out
+
+    def tcp_pose_mm(self) -> np.ndarray:
+        """Measured TCP [x_mm, y_mm, z_mm, yaw_deg]."""
+        flange = fk(self.driver.joints())
+        return flange - np.array([0.0, 0.0, self.config.tool.length_mm, 0.0])
+
+    # --- the loop ----------------------------------------------------------------------------
+
+    def _step(self) -> dict[str, Any] | None:
+        if self.moves >= self.config.path.max_steps:
+            raise TeachFault("max_steps", f"stopped after {self.moves} moves (path.max_steps); "
+                                          "raise it or shorten the contour")
+        if self.phase == "start":
+            self._execute(np.eye(4), initial=True)
+            self.phase = "approach"
+            self._read_sensors()
+            return None
+        if self.phase == "approach":
+            if self.s1 or self.s2:  # already in range at the approach height
+                self.phase = "follow"
+                return self._record(np.eye(4), np.eye(4), "approach")
+            d = drive_transform(0.0, -self.step_mm)
+            t4m = self._execute(d)
+            self._read_sensors()
+            if self.s1 or self.s2:
+                self.phase = "follow"
+                return self._record(d, t4m, "approach")
+            return None
+        move = self.algorithm.next_move(self.s1, self.s2, self.step_mm)
+        if self.p[0, 3] + move.forward_mm > self.config.path.margin_mm + self.travel_mm + 1e-9:
+            self.phase = "done"
+            return None
+        d = drive_transform(move.forward_mm, move.up_mm)
+        t4m = self._execute(d)
+        self._read_sensors()
+        self.mode = move.mode
+        return self._record(d, t4m, move.mode)
+
+    def _execute(self, d: np.ndarray, initial: bool = False) -> np.ndarray:
+        """Compose D onto P, check clearance, solve IK for T4 and move there under physics."""
+        p_next = compose(self.p, d)
+        t4m = t4(self.c_wo, self.p, d, self.tool_t)
+        tcp_world = self.c_wo @ p_next
+        if not initial:
+            self._check_clearance(self.c_wo @ self.p, tcp_world)
+        try:
+            q = ik(pose_of(t4m), self.driver.joints(), COBRA_S600)
+        except UnreachableError as e:
+            raise TeachFault("unreachable", str(e)) from None
+        try:
+            self.driver.move_joints(q, self._frame if self.on_frame is not None else None)
+        except SettleTimeout as e:
+            raise TeachFault("settle", str(e)) from None
+        self.p = p_next
+        self.moves += 1
+        return t4m
+
+    def _frame(self, _sim_time: float) -> None:
+        self.on_frame(self)
+
+    def _read_sensors(self) -> None:
+        sd = self.data.sensordata
+        adr = self.model.sensor_adr
+        self.s1 = self.switches[0].read(float(sd[adr[self._sensor_ids[0]]]) * 1000.0 if sd[adr[self._sensor_ids[0]]] >= 0 else -1.0)
+        self.s2 = self.switches[1].read(float(sd[adr[self._sensor_ids[1]]]) * 1000.0 if sd[adr[self._sensor_ids[1]]] >= 0 else -1.0)
+
+    def _check_clearance(self, tcp_from: np.ndarray, tcp_to: np.ndarray) -> None:
+        """Fault before a sensor face would come within min_clearance_mm of the part.
+
+        The workpiece has no collision (its convex hull would be wrong), so we look ourselves: vertical
+        rays from high above each sensor's face disc, at the target and half-way, onto the part only."""
+        tool = self.config.tool
+        limit = self.config.path.min_clearance_mm
+        r = tool.sensor_radius_mm
+        offsets = [(0, 0), (r, 0), (-r, 0), (0, r), (0, -r)]
+        worst = (math.inf, None)
+        for frac in (0.5, 1.0):
+            tcp = tcp_from + frac * (tcp_to - tcp_from)
+            for k, ahead in enumerate((0.0, tool.dx_mm)):
+                for ox, oy in offsets:
+                    local = np.array([ahead + ox, oy, 0.0, 1.0])
+                    pt = tcp @ local
+                    surf = self._surface_z_mm(pt[0], pt[1], pt[2])
+                    if surf is None:
+                        continue
+                    clearance = pt[2] - surf
+                    if clearance < worst[0]:
+                        worst = (clearance, (k + 1, pt[:3]))
+        if worst[0] < limit:
+            k, pt = worst[1]
+            raise TeachFault("clearance", f"sensor {k} would come within {worst[0]:.2f} mm of the part at "
+                                          f"({pt[0]:.1f}, {pt[1]:.1f}, {pt[2]:.1f}) mm "
+                                          f"(minimum {limit:g} mm); stopped before touching")
+
+    def _surface_z_mm(self, x_mm: float, y_mm: float, z_mm: float) -> float | None:
+        top = max(z_mm, self.workpiece.top_mm) / 1000.0 + 0.05
+        pnt = np.array([x_mm / 1000.0, y_mm / 1000.0, top])
+        dist = mujoco.mj_ray(self.model, self.data, pnt, np.array([0.0, 0.0, -1.0]), self._geomgroup, 1, -1,
+                             self._geomid)
+        if dist < 0:
+            return None
+        return (top - dist) * 1000.0
+
+    def _record(self, d: np.ndarray, t4m: np.ndarray, mode: str) -> dict[str, Any]:
+        q = self.driver.joints()
+        x, y, z, yaw = (float(v) for v in self.tcp_pose_mm())
+        cmd = pose_of(self.c_wo @ self.p)
+        direction = np.array([math.cos(math.radians(self.yaw_deg)), math.sin(math.radians(self.yaw_deg))])
+        s = float(np.dot(np.array([x, y]) - np.array(self.start_xy), direction))
+        surface = z - self.config.tool.sr_mm
+        truth = float(self.workpiece.height_mm(x, y))
+        if self.knots:
+            prev = self.knots[-1]
+            ds = s - prev["s_mm"]
+            slope = (z - prev["z_mm"]) / ds if abs(ds) > 1e-9 else math.copysign(math.inf, z - prev["z_mm"])
+        else:
+            slope = 0.0
+        knot = {
+            "i": len(self.knots), "s_mm": s,
+            "x_mm": x, "y_mm": y, "z_mm": z, "yaw_deg": yaw,
+            "commanded": {"x_mm": float(cmd[0]), "y_mm": float(cmd[1]), "z_mm": float(cmd[2]),
+                          "yaw_deg": float(cmd[3])},
+            "joints": [float(v) for v in q],
+            "s1": bool(self.s1), "s2": bool(self.s2),
+            "s1_v": self.switches[0].volts, "s2_v": self.switches[1].volts,
+            "mode": mode,
+            "drive": d.tolist(), "t4": t4m.tolist(),
+            "slope": float(slope) if math.isfinite(slope) else None,
+            "slope_deg": float(math.degrees(math.atan(slope))) if math.isfinite(slope) else 90.0,
+            "surface_z_mm": surface, "truth_z_mm": truth, "error_mm": truth - surface,
+            "t_s": self.time_s,
+        }
+        self.knots.append(knot)
+        return knot
