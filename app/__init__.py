@@ -1,0 +1,1 @@
+"""Contour Teach web layer: FastAPI app, session manager, viser viewer (imports sim, never the reverse)."""

@@ -1,0 +1,64 @@
+"""The `contour-teach` console script: argparse subcommands (`serve` here; `teach` from app.cli_teach)."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+
+def _serve(args: argparse.Namespace) -> int:
+    import uvicorn
+
+    from app.main import create_app
+    from app.settings import Settings
+    from app.viewer_proxy import WS_MAX_SIZE
+
+    # Flags override CONTOUR_TEACH_* variables, which override the defaults.
+    overrides = {k: v for k, v in (("host", args.host), ("port", args.port), ("data_dir", args.data_dir)) if v is not None}
+    settings = Settings(**overrides)
+    uvicorn.run(
+        create_app(settings),
+        host=settings.host,
+        port=settings.port,
+        ws_max_size=WS_MAX_SIZE,
+        log_level=args.log_level,
+    )
+    return 0
+
+
+def add_serve_parser(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser(
+        "serve",
+        help="run the web app (page at /, API at /api, OpenAPI at /docs)",
+        description="Serve the web app. Every flag can also be set as CONTOUR_TEACH_<NAME> (e.g. CONTOUR_TEACH_PORT).",
+    )
+    p.add_argument("--host", default=None, help="interface to bind (default 127.0.0.1; 0.0.0.0 in Docker)")
+    p.add_argument("--port", type=int, default=None, help="TCP port (default 8000)")
+    p.add_argument("--data-dir", type=Path, default=None, help="directory for the app's data (default ./data)")
+    p.add_argument("--log-level", default="info", choices=["critical", "error", "warning", "info", "debug"])
+    p.set_defaults(func=_serve)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="contour-teach", description=__doc__)
+    subparsers = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    add_serve_parser(subparsers)
+    # TODO(lead): drop this guard once app/cli_teach.py is committed.
+    try:
+        from app.cli_teach import add_teach_parser
+    except ModuleNotFoundError as exc:
+        if exc.name != "app.cli_teach":
+            raise  # a missing dependency inside cli_teach must not be hidden
+    else:
+        add_teach_parser(subparsers)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    return int(args.func(args) or 0)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

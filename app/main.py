@@ -1,0 +1,102 @@
+"""The FastAPI app factory: settings, engine catalogue, session manager and viewer wired in the lifespan."""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+from contextlib import asynccontextmanager
+from pathlib import Path
+from typing import Any
+
+from fastapi import FastAPI, Request
+from fastapi.exceptions import RequestValidationError
+from fastapi.responses import JSONResponse
+from fastapi.staticfiles import StaticFiles
+
+from app.routers import health, sessions, workpieces
+from app.session_manager import SessionError, SessionManager
+from app.settings import Settings
+from sim.config import ConfigError, TeachConfig
+from sim.workpieces import builtin_workpieces
+
+log = logging.getLogger(__name__)
+
+STATIC_DIR = Path(__file__).resolve().parent.parent / "static"
+
+
+def _as_dict(config: Any) -> dict[str, Any]:
+    """A TeachConfig as JSON-ready data (the engine's own to_dict if it has one)."""
+    if hasattr(config, "to_dict"):
+        return config.to_dict()
+    return dataclasses.asdict(config)
+
+
+def _catalogue() -> dict[str, Any]:
+    found = builtin_workpieces()
+    items = found.values() if isinstance(found, dict) else found
+    return {wp.id: wp for wp in items}
+
+
+def create_app(settings: Settings | None = None) -> FastAPI:
+    """Build the app; `settings=None` reads CONTOUR_TEACH_* when the app starts, not at import."""
+
+    @asynccontextmanager
+    async def lifespan(app: FastAPI):
+        from app.viewer import Viewer  # the only viser user; imported late so `import app.main` stays light
+
+        cfg = settings if settings is not None else Settings()
+        cfg.data_dir.mkdir(parents=True, exist_ok=True)
+        app.state.settings = cfg
+        app.state.workpieces = _catalogue()
+        app.state.defaults = _as_dict(TeachConfig.from_dict({}))
+        viewer = Viewer(port=cfg.viser_port, workpieces=app.state.workpieces)
+        app.state.viewer = viewer
+        app.state.sessions = SessionManager(
+            max_sessions=cfg.max_sessions,
+            workpiece_ids=list(app.state.workpieces),
+            frame_sink=viewer.push_frame,
+            frame_hz=cfg.viewer_hz,
+            on_start=viewer.show,
+        )
+        try:
+            yield
+        finally:
+            app.state.sessions.shutdown()
+            viewer.stop()
+
+    app = FastAPI(
+        title="Contour Teach",
+        summary="Teach a SCARA a contour with two digital proximity sensors (MuJoCo physics, live 3D view).",
+        version="0.1.0",
+        lifespan=lifespan,
+    )
+
+    @app.exception_handler(SessionError)
+    async def _session_error(_: Request, exc: SessionError) -> JSONResponse:
+        return JSONResponse({"detail": exc.message}, status_code=exc.status)
+
+    @app.exception_handler(ConfigError)
+    async def _config_error(_: Request, exc: ConfigError) -> JSONResponse:
+        # The engine's message names the field and its allowed range; pass it on verbatim.
+        return JSONResponse({"detail": str(exc)}, status_code=422)
+
+    @app.exception_handler(RequestValidationError)
+    async def _validation_error(_: Request, exc: RequestValidationError) -> JSONResponse:
+        # FastAPI's list of errors, plus one sentence a person can read ("path.length_mm: ...").
+        errors = exc.errors()
+        words = "; ".join(
+            f"{'.'.join(str(p) for p in e.get('loc', ()) if p != 'body') or 'body'}: {e.get('msg', 'invalid')}"
+            for e in errors
+        )
+        safe = [{k: v for k, v in e.items() if k in ("loc", "msg", "type")} for e in errors]
+        return JSONResponse({"detail": words, "errors": safe}, status_code=422)
+
+    for router in (health.router, sessions.router, workpieces.router):
+        app.include_router(router, prefix="/api")
+
+    from app.viewer_proxy import router as viewer_router
+
+    app.include_router(viewer_router)
+    # Last: a mount at "/" would otherwise shadow /api and /viser.
+    app.mount("/", StaticFiles(directory=STATIC_DIR, html=True), name="static")
+    return app

@@ -1,0 +1,156 @@
+"""Sessions resource: create, control, inspect, stream and delete teaching runs (mm and degrees)."""
+
+from __future__ import annotations
+
+import asyncio
+from collections.abc import AsyncIterable
+from typing import Annotated, Any, Literal
+
+from fastapi import APIRouter, Depends, Request, Response
+from fastapi.sse import EventSourceResponse, ServerSentEvent
+from pydantic import BaseModel, ConfigDict, Field
+
+from app.session_manager import TERMINAL_STATES, ManagedSession, SessionManager
+
+router = APIRouter(prefix="/sessions", tags=["sessions"])
+
+# Outer bounds only: they keep nonsense (NaN, negative lengths, huge values) out with a 422 that
+# names the field. The engine's TeachConfig owns the physical limits and says them in ConfigError.
+_STRICT = ConfigDict(extra="forbid", allow_inf_nan=False)
+
+
+class ToolIn(BaseModel):
+    model_config = _STRICT
+    sdd_mm: float | None = Field(None, gt=0, le=50, description="sensing distance difference [mm]")
+    dx_mm: float | None = Field(None, gt=0, le=200, description="sensor spacing along travel [mm]")
+    sr_mm: float | None = Field(None, gt=0, le=200, description="sensing range of sensor 1 [mm]")
+    preset: Literal["ideal", "inductive"] | None = Field(None, description="sensor model")
+
+
+class PathIn(BaseModel):
+    model_config = _STRICT
+    start_mm: tuple[Annotated[float, Field(ge=-2000, le=2000)], Annotated[float, Field(ge=-2000, le=2000)]] | None = (
+        Field(None, description="start point x, y in the work object frame [mm]")
+    )
+    yaw_deg: float | None = Field(None, ge=-360, le=360, description="direction of travel [deg]")
+    length_mm: float | None = Field(None, gt=0, le=2000, description="contour length to teach [mm]")
+    margin_mm: float | None = Field(None, ge=0, le=100, description="safety margin at both ends [mm]")
+
+
+class SessionIn(BaseModel):
+    """POST /api/sessions body; every field optional, the engine fills in the paper's defaults."""
+
+    model_config = _STRICT
+    workpiece_id: str | None = Field(None, min_length=1, max_length=64)
+    tool: ToolIn | None = None
+    path: PathIn | None = None
+    algorithm: Literal["dual_sensor"] | None = None
+    speed: float = Field(1.0, ge=0, le=1000, description="real-time factor; 0 = as fast as possible")
+    seed: int | None = Field(None, ge=0, le=2**32 - 1)
+
+    def engine_params(self) -> dict[str, Any]:
+        """The fields the caller set, in TeachConfig.from_dict's shape (speed is the app's, not the engine's)."""
+        params = self.model_dump(exclude_unset=True, exclude_none=True, exclude={"speed"})
+        if "path" in params and "start_mm" in params["path"]:
+            params["path"]["start_mm"] = list(params["path"]["start_mm"])
+        return params
+
+
+def get_manager(request: Request) -> SessionManager:
+    return request.app.state.sessions
+
+
+Manager = Annotated[SessionManager, Depends(get_manager)]
+
+
+def get_session(session_id: str, manager: Manager) -> ManagedSession:
+    return manager.get(session_id)
+
+
+Session = Annotated[ManagedSession, Depends(get_session)]
+
+
+@router.get("/defaults")
+def defaults(request: Request) -> dict[str, Any]:
+    """The engine's default parameters (the paper's run), to prefill a form."""
+    return request.app.state.defaults
+
+
+@router.post("", status_code=201)
+def create_session(body: SessionIn, manager: Manager) -> dict[str, Any]:
+    return manager.create(body.engine_params(), body.speed).detail()
+
+
+@router.get("")
+def list_sessions(manager: Manager) -> list[dict[str, Any]]:
+    return [s.summary() for s in manager.list()]
+
+
+@router.get("/{session_id}")
+def get_one(session: Session) -> dict[str, Any]:
+    return session.detail()
+
+
+@router.delete("/{session_id}", status_code=204)
+def delete_session(session_id: str, manager: Manager) -> Response:
+    manager.delete(session_id)
+    return Response(status_code=204)
+
+
+@router.post("/{session_id}/start")
+def start(session_id: str, manager: Manager) -> dict[str, Any]:
+    return manager.start(session_id).status()
+
+
+@router.post("/{session_id}/pause")
+def pause(session: Session) -> dict[str, Any]:
+    session.pause()
+    return session.status()
+
+
+@router.post("/{session_id}/resume")
+def resume(session: Session) -> dict[str, Any]:
+    session.resume()
+    return session.status()
+
+
+@router.post("/{session_id}/stop")
+def stop(session: Session) -> dict[str, Any]:
+    session.stop()
+    return session.status()
+
+
+@router.post("/{session_id}/view")
+def view(session: Session, request: Request) -> dict[str, Any]:
+    """Make the shared 3D viewer show this session."""
+    request.app.state.viewer.show(session)
+    return {"id": session.id, "viewing": True}
+
+
+@router.get("/{session_id}/events", response_class=EventSourceResponse)
+async def events(session: Session, request: Request) -> AsyncIterable[ServerSentEvent]:
+    """Server-sent events: `status` (progress, mode, S1/S2) when it changes, each `knot`, `state`, `end`.
+
+    Polls the session's append-only log at 20 Hz on the event loop; nothing here blocks.
+    """
+    cursor = 0
+    last_status: dict | None = None
+    while True:
+        log = session.events
+        new = log[cursor:]
+        cursor += len(new)
+        status = session.status()
+        if status != last_status:
+            last_status = status
+            yield ServerSentEvent(event="status", data=status)
+        for item in new:
+            yield ServerSentEvent(event=item["type"], id=str(item["seq"]), data=item)
+            if item["type"] == "end":
+                return
+        if session.state in TERMINAL_STATES and cursor == len(session.events) and any(
+            e["type"] == "end" for e in session.events
+        ):
+            return
+        if await request.is_disconnected():
+            return
+        await asyncio.sleep(0.05)

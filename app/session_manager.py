@@ -1,0 +1,346 @@
+"""Teaching sessions in worker threads: lifecycle, real-time pacing, live status and the event log."""
+
+from __future__ import annotations
+
+import logging
+import math
+import threading
+import time
+import uuid
+from typing import Any, Callable
+
+from sim.config import ConfigError, TeachConfig
+from sim.teach import TeachFault, TeachSession
+
+log = logging.getLogger(__name__)
+
+LIVE_STATES = ("created", "running", "paused")
+TERMINAL_STATES = ("done", "stopped", "failed")
+
+# If pacing falls this far behind real time (slow machine, debugger), re-anchor the clock instead
+# of fast-forwarding to catch up: a burst of unpaced motion is worse than a slightly slow run.
+_MAX_LAG_S = 0.25
+
+
+def json_safe(value: Any) -> Any:
+    """NaN/inf become None: the metrics of an empty run are NaN, and JSON has no NaN."""
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if isinstance(value, dict):
+        return {k: json_safe(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [json_safe(v) for v in value]
+    return value
+
+
+class SessionError(Exception):
+    """A request the manager refuses; `status` is the HTTP status the API maps it to."""
+
+    status = 400
+
+    def __init__(self, message: str):
+        super().__init__(message)
+        self.message = message
+
+
+class SessionNotFound(SessionError):
+    status = 404
+
+
+class InvalidTransition(SessionError):
+    status = 409
+
+
+class CapReached(SessionError):
+    status = 429
+
+
+class ManagedSession:
+    """One teaching run: the engine session lives in its own thread; readers see copies."""
+
+    kind = "teach"
+
+    def __init__(
+        self,
+        session_id: str,
+        params: dict[str, Any],
+        config: TeachConfig,
+        speed: float,
+        frame_sink: Callable[["ManagedSession", TeachSession, bool], None] | None,
+        frame_period_s: float,
+    ):
+        self.id = session_id
+        self.params = params  # the request as given (unset fields left to the engine's defaults)
+        self.config = config
+        self.speed = speed
+        self.created_at = time.time()
+        self.state = "created"
+        self.error: str | None = None
+        self.progress = 0.0
+        self.mode: str | None = None
+        self.s1 = False
+        self.s2 = False
+        self.knots: list[dict] = []  # replaced, never mutated, so readers in other threads see a whole list
+        self.metrics: dict | None = None
+        self.document: dict | None = None
+        self.engine: TeachSession | None = None
+        # Append-only log read by the SSE stream by index (list.append is atomic under the GIL).
+        self.events: list[dict] = []
+        self._lock = threading.Lock()
+        self._running = threading.Event()  # cleared while paused
+        self._running.set()
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        self._frame_sink = frame_sink
+        self._frame_period_s = frame_period_s
+        self._last_frame_wall = 0.0
+        self._wall0 = 0.0
+        self._sim0 = 0.0
+        self._log("state", state="created")
+
+    # --- views -------------------------------------------------------------------------------
+
+    def status(self) -> dict[str, Any]:
+        """The live fields only (cheap; what the SSE stream sends at up to 20 Hz)."""
+        return {
+            "id": self.id,
+            "state": self.state,
+            "progress": round(self.progress, 4),
+            "mode": self.mode,
+            "s1": self.s1,
+            "s2": self.s2,
+            "knot_count": len(self.knots),
+            "error": self.error,
+        }
+
+    def summary(self) -> dict[str, Any]:
+        """One row of GET /api/sessions."""
+        return {
+            **self.status(),
+            "kind": self.kind,
+            "workpiece_id": self.config.workpiece_id,
+            "speed": self.speed,
+            "created_at": self.created_at,
+            "metrics": self.metrics,
+        }
+
+    def detail(self) -> dict[str, Any]:
+        """GET /api/sessions/{id}: status plus the knots and metrics in path-document field names."""
+        return {
+            **self.summary(),
+            "params": self.params,
+            "knots": self.knots,
+        }
+
+    # --- transitions (called from request threads) -------------------------------------------
+
+    def start(self) -> None:
+        with self._lock:
+            if self.state != "created":
+                raise InvalidTransition(f"cannot start a session that is {self.state}; only a created session can start")
+            self.state = "running"
+            self._thread = threading.Thread(target=self._run, name=f"teach-{self.id[:8]}", daemon=True)
+            self._thread.start()
+        self._log("state", state="running")
+
+    def pause(self) -> None:
+        with self._lock:
+            if self.state != "running":
+                raise InvalidTransition(f"cannot pause a session that is {self.state}; only a running session can pause")
+            self._running.clear()
+            self.state = "paused"
+        self._log("state", state="paused")
+
+    def resume(self) -> None:
+        with self._lock:
+            if self.state != "paused":
+                raise InvalidTransition(f"cannot resume a session that is {self.state}; only a paused session can resume")
+            self.state = "running"
+            self._running.set()
+        self._log("state", state="running")
+
+    def stop(self) -> None:
+        with self._lock:
+            if self.state not in LIVE_STATES:
+                raise InvalidTransition(f"cannot stop a session that is already {self.state}")
+            self.state = "stopped"
+            self._stop.set()
+            self._running.set()  # wake a paused worker so it can see the stop and exit
+        self._log("state", state="stopped")
+        self._log("end", state="stopped")
+
+    def join(self, timeout_s: float | None = None) -> None:
+        thread = self._thread
+        if thread is not None:
+            thread.join(timeout_s)
+
+    # --- the worker thread ---------------------------------------------------------------------
+
+    def _run(self) -> None:
+        try:
+            # Built here, not in the request: compiling the MuJoCo model takes time and releases the GIL.
+            engine = TeachSession(self.config, workpiece=None, on_frame=self._on_frame)
+            self.engine = engine
+            self._wall0 = time.perf_counter()
+            self._sim0 = float(engine.data.time)
+            self._push_frame(engine, force=True)
+            while not engine.done and not self._stop.is_set():
+                self._running.wait()  # paused between moves
+                if self._stop.is_set():
+                    break
+                engine.step()
+                if self._stop.is_set():
+                    break  # a move that finished after Stop is not part of the result
+                self._collect(engine)
+                if engine.fault:
+                    break
+            if self._stop.is_set():
+                return
+            self._collect(engine)
+            if engine.fault:
+                self._finish("failed", error=str(engine.fault))
+            else:
+                self.document = engine.document()
+                self.metrics = json_safe(self.document.get("metrics"))
+                self.knots = list(self.document.get("knots", self.knots))
+                self.progress = 1.0
+                self._finish("done")
+        except TeachFault as exc:
+            self._finish("failed", error=str(exc))
+        except Exception as exc:  # a bug must end the session visibly, not kill the thread silently
+            log.exception("session %s crashed", self.id)
+            self._finish("failed", error=f"internal error: {type(exc).__name__}: {exc}")
+        finally:
+            if self.engine is not None:
+                self._push_frame(self.engine, force=True)
+
+    def _finish(self, state: str, error: str | None = None) -> None:
+        with self._lock:
+            if self.state == "stopped":
+                return
+            self.error = error
+            self.state = state
+        self._log("state", state=state, error=error)
+        self._log("end", state=state, error=error, metrics=self.metrics)
+
+    def _collect(self, engine: TeachSession) -> None:
+        """Copy the engine's live fields and log any knots recorded since the last look."""
+        knots = engine.knots
+        old = len(self.knots)
+        if len(knots) != old:
+            self.knots = list(knots)
+            for knot in self.knots[old:]:
+                self._log("knot", knot=knot)
+        self.progress = float(engine.progress)
+        self.mode = engine.mode
+        self.s1 = bool(engine.s1)
+        self.s2 = bool(engine.s2)
+
+    def _on_frame(self, engine: TeachSession) -> None:
+        """Engine callback every ~10 ms simulated: pause, real-time pacing and viewer frames."""
+        if not self._running.is_set():
+            paused_at = time.perf_counter()
+            self._running.wait()
+            self._wall0 += time.perf_counter() - paused_at  # paused time is not simulated time
+        self.mode = engine.mode
+        self.s1 = bool(engine.s1)
+        self.s2 = bool(engine.s2)
+        if self.speed > 0 and not self._stop.is_set():
+            sim_s = float(engine.data.time) - self._sim0
+            target = self._wall0 + sim_s / self.speed
+            lag = time.perf_counter() - target
+            if lag < 0:
+                time.sleep(-lag)
+            elif lag > _MAX_LAG_S:
+                self._wall0 += lag
+        self._push_frame(engine)
+
+    def _push_frame(self, engine: TeachSession, force: bool = False) -> None:
+        if self._frame_sink is None:
+            return
+        now = time.perf_counter()
+        if not force and now - self._last_frame_wall < self._frame_period_s:
+            return
+        self._last_frame_wall = now
+        try:
+            self._frame_sink(self, engine, force)
+        except Exception:  # the viewer is a window, never a reason to fail the run
+            log.exception("viewer frame failed for session %s", self.id)
+
+    def _log(self, kind: str, **data: Any) -> None:
+        self.events.append({"seq": len(self.events), "type": kind, **data})
+
+
+class SessionManager:
+    """All sessions of this process, with the cap on live ones."""
+
+    def __init__(
+        self,
+        max_sessions: int,
+        workpiece_ids: list[str],
+        frame_sink: Callable[[ManagedSession, TeachSession, bool], None] | None = None,
+        frame_hz: float = 30.0,
+        on_start: Callable[[ManagedSession], None] | None = None,
+    ):
+        self.max_sessions = max_sessions
+        self.workpiece_ids = list(workpiece_ids)
+        self._frame_sink = frame_sink
+        self._frame_period_s = 1.0 / frame_hz
+        self._on_start = on_start
+        self._sessions: dict[str, ManagedSession] = {}
+        self._lock = threading.Lock()
+
+    def create(self, params: dict[str, Any], speed: float) -> ManagedSession:
+        """Validate through the engine (ConfigError propagates) and register a created session."""
+        config = TeachConfig.from_dict(params)
+        if config.workpiece_id not in self.workpiece_ids:
+            # TeachConfig leaves the catalogue to sim.workpieces; say it here as the engine would.
+            raise ConfigError("workpiece_id", f"unknown workpiece {config.workpiece_id!r}; built-ins: {self.workpiece_ids}")
+        with self._lock:
+            live = sum(1 for s in self._sessions.values() if s.state in LIVE_STATES)
+            if live >= self.max_sessions:
+                raise CapReached(
+                    f"at most {self.max_sessions} sessions may be created, running or paused at once "
+                    f"({live} are); stop or delete one first"
+                )
+            session = ManagedSession(
+                uuid.uuid4().hex, params, config, speed, self._frame_sink, self._frame_period_s
+            )
+            self._sessions[session.id] = session
+        return session
+
+    def get(self, session_id: str) -> ManagedSession:
+        session = self._sessions.get(session_id)
+        if session is None:
+            raise SessionNotFound(f"no session with id {session_id!r}")
+        return session
+
+    def list(self) -> list[ManagedSession]:
+        return sorted(self._sessions.values(), key=lambda s: s.created_at)
+
+    def start(self, session_id: str) -> ManagedSession:
+        session = self.get(session_id)
+        session.start()
+        if self._on_start is not None:
+            self._on_start(session)
+        return session
+
+    def delete(self, session_id: str) -> None:
+        session = self.get(session_id)
+        if session.state in LIVE_STATES:
+            try:
+                session.stop()
+            except InvalidTransition:
+                pass  # finished meanwhile
+        with self._lock:
+            self._sessions.pop(session_id, None)
+
+    def shutdown(self, timeout_s: float = 5.0) -> None:
+        for session in list(self._sessions.values()):
+            if session.state in LIVE_STATES:
+                try:
+                    session.stop()
+                except InvalidTransition:
+                    pass
+        for session in list(self._sessions.values()):
+            session.join(timeout_s)

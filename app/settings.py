@@ -1,0 +1,22 @@
+"""Runtime settings from CONTOUR_TEACH_* environment variables (built in the app factory's lifespan)."""
+
+from pathlib import Path
+
+from pydantic import Field
+from pydantic_settings import BaseSettings, SettingsConfigDict
+
+
+class Settings(BaseSettings):
+    """Every knob of the web app in one place; override with CONTOUR_TEACH_<NAME>."""
+
+    model_config = SettingsConfigDict(env_prefix="CONTOUR_TEACH_", extra="ignore")
+
+    data_dir: Path = Path("./data")
+    host: str = "127.0.0.1"
+    port: int = Field(8000, ge=0, le=65535)
+    # Cap on sessions that hold a worker (created, running or paused); past it POST /api/sessions → 429.
+    max_sessions: int = Field(4, ge=1, le=64)
+    # Loopback port of the embedded viser server; 0 lets the OS pick a free one.
+    viser_port: int = Field(0, ge=0, le=65535)
+    # Rate of pose updates pushed to the viewer while a session runs [Hz].
+    viewer_hz: float = Field(30.0, gt=0, le=120)

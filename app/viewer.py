@@ -1,0 +1,346 @@
+"""The 3D viewer: one loopback viser server showing one teaching session (the only module importing viser).
+
+Why not `mjviser` (PyPI 0.0.14, by the mjlab authors)? It exists and converts a whole MjModel,
+but we chose a small converter of our own:
+
+- the scene is not just the model: the workpiece is drawn from the engine's placed trimesh (mm),
+  and the beams, knots, traced polyline, true contour and TCP frame come from the teaching
+  session, so we would wrap mjviser's scene anyway;
+- mjviser brings its own GUI panels, timeline and refresh handling built for a standalone viewer,
+  while here the page (static/) owns every control and the viewer is a window into it;
+- the arm is a handful of geoms: turning primitives and meshes into trimesh is ~50 lines
+  (`geom_meshes`), pure and testable without a server, and it avoids another 0.0.x dependency
+  (which also pins pillow >= 12.2 and trimesh >= 4.8).
+
+Units: the scene is in metres like MuJoCo (xpos/xquat go straight in; xquat is already wxyz);
+millimetre values from the engine (workpiece mesh, beams, knots) are divided by 1000 here.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import threading
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import mujoco
+import numpy as np
+import trimesh
+import viser
+
+from sim.robot import GROUP_TABLE, TCP_SITE
+
+log = logging.getLogger(__name__)
+
+MM = 1e-3  # metres per millimetre
+
+_BEAM_ON = np.array([40, 200, 60], dtype=np.uint8)
+_BEAM_OFF = np.array([200, 60, 50], dtype=np.uint8)
+_KNOT_COLOR = (255, 170, 0)
+_TRACE_COLOR = (255, 120, 0)
+_TRUE_COLOR = (40, 110, 255)
+_WORKPIECE_COLOR = (170, 175, 185)
+# sim.robot's groups: 0 robot visual, 1 robot collision, 2 table, 3 workpiece (drawn from its trimesh).
+_VISUAL_GROUPS = (0, GROUP_TABLE)
+
+
+# --- pure conversion (no server) ----------------------------------------------------------------
+
+
+def _geom_mesh(model: mujoco.MjModel, g: int) -> trimesh.Trimesh | None:
+    """One geom as a trimesh in its own frame [m], or None for types we do not draw."""
+    kind = int(model.geom_type[g])
+    size = model.geom_size[g]
+    t = mujoco.mjtGeom
+    if kind == t.mjGEOM_BOX:
+        return trimesh.creation.box(extents=2 * size)
+    if kind == t.mjGEOM_SPHERE:
+        return trimesh.creation.icosphere(subdivisions=2, radius=size[0])
+    if kind == t.mjGEOM_CAPSULE:
+        return trimesh.creation.capsule(height=2 * size[1], radius=size[0], count=[16, 16])
+    if kind == t.mjGEOM_CYLINDER:
+        return trimesh.creation.cylinder(radius=size[0], height=2 * size[1], sections=24)
+    if kind == t.mjGEOM_ELLIPSOID:
+        m = trimesh.creation.icosphere(subdivisions=2, radius=1.0)
+        m.apply_scale(size)
+        return m
+    if kind == t.mjGEOM_PLANE:
+        # size 0 means infinite: draw a finite slab so the table reads as a table.
+        hx = size[0] if size[0] > 0 else 1.0
+        hy = size[1] if size[1] > 0 else 1.0
+        m = trimesh.creation.box(extents=[2 * hx, 2 * hy, 0.002])
+        m.apply_translation([0, 0, -0.001])
+        return m
+    if kind == t.mjGEOM_MESH:
+        mid = int(model.geom_dataid[g])
+        if mid < 0:
+            return None
+        v0, nv = int(model.mesh_vertadr[mid]), int(model.mesh_vertnum[mid])
+        f0, nf = int(model.mesh_faceadr[mid]), int(model.mesh_facenum[mid])
+        verts = np.array(model.mesh_vert[v0 : v0 + nv], dtype=np.float64)
+        faces = np.array(model.mesh_face[f0 : f0 + nf], dtype=np.int64)
+        return trimesh.Trimesh(verts, faces, process=False)
+    return None
+
+
+def _geom_rgb(model: mujoco.MjModel, g: int) -> tuple[tuple[int, int, int], float]:
+    matid = int(model.geom_matid[g])
+    rgba = model.mat_rgba[matid] if matid >= 0 else model.geom_rgba[g]
+    rgb = tuple(int(round(255 * float(c))) for c in rgba[:3])
+    return rgb, float(rgba[3])  # type: ignore[return-value]
+
+
+@dataclass
+class GeomPart:
+    """A drawable geom: mesh in the body frame [m], colour and opacity."""
+
+    name: str
+    vertices: np.ndarray
+    faces: np.ndarray
+    rgb: tuple[int, int, int]
+    opacity: float
+
+
+@dataclass
+class BodyParts:
+    """All drawable geoms of one body; the body's pose is set each frame from xpos/xquat."""
+
+    body_id: int
+    name: str
+    parts: list[GeomPart] = field(default_factory=list)
+
+
+def geom_meshes(model: mujoco.MjModel, skip_geom: Any = None) -> list[BodyParts]:
+    """Group the model's visual geoms by body, each geom meshed in its body's frame [m].
+
+    `skip_geom(model, geom_id) -> bool` leaves out geoms drawn some other way (the workpiece).
+    """
+    bodies: dict[int, BodyParts] = {}
+    for g in range(model.ngeom):
+        if int(model.geom_group[g]) not in _VISUAL_GROUPS:
+            continue
+        rgb, alpha = _geom_rgb(model, g)
+        if alpha <= 0.0:
+            continue
+        if skip_geom is not None and skip_geom(model, g):
+            continue
+        mesh = _geom_mesh(model, g)
+        if mesh is None or len(mesh.faces) == 0:
+            continue
+        transform = np.eye(4)
+        rot = np.zeros(9)
+        mujoco.mju_quat2Mat(rot, model.geom_quat[g])
+        transform[:3, :3] = rot.reshape(3, 3)
+        transform[:3, 3] = model.geom_pos[g]
+        mesh = mesh.copy()
+        mesh.apply_transform(transform)
+        b = int(model.geom_bodyid[g])
+        if b not in bodies:
+            bname = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, b) or f"body{b}"
+            bodies[b] = BodyParts(b, bname)
+        gname = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, g) or f"geom{g}"
+        bodies[b].parts.append(
+            GeomPart(gname, np.asarray(mesh.vertices, np.float32), np.asarray(mesh.faces, np.uint32), rgb, alpha)
+        )
+    return [bodies[b] for b in sorted(bodies)]
+
+
+def model_signature(model: mujoco.MjModel) -> tuple:
+    """Equal for models that draw the same, so a new session can reuse the arm's scene nodes."""
+    return (
+        model.ngeom,
+        model.nbody,
+        model.geom_type.tobytes(),
+        np.round(model.geom_size, 6).tobytes(),
+        model.geom_bodyid.tobytes(),
+        model.nmeshvert,
+    )
+
+
+def true_contour_mm(workpiece: Any, start_mm: Any, yaw_deg: float, length_mm: float, n: int = 241) -> np.ndarray:
+    """Points (n, 3) [mm] of the real surface under the path line: x, y along yaw, z = height_mm."""
+    s = np.linspace(0.0, float(length_mm), n)
+    yaw = math.radians(float(yaw_deg))
+    x = float(start_mm[0]) + s * math.cos(yaw)
+    y = float(start_mm[1]) + s * math.sin(yaw)
+    z = np.array([float(np.asarray(workpiece.height_mm(xi, yi)).reshape(-1)[0]) for xi, yi in zip(x, y)])
+    pts = np.stack([x, y, z], axis=1)
+    return pts[np.isfinite(pts).all(axis=1)]
+
+
+def line_of(managed: Any, workpiece: Any) -> tuple[tuple[float, float], float]:
+    """Start [mm] and yaw [deg] of the teaching line: the engine's once built, else config or part default."""
+    engine = managed.engine
+    if engine is not None:
+        return tuple(engine.start_xy), float(engine.yaw_deg)  # type: ignore[return-value]
+    path = managed.config.path
+    start = path.start_mm if path.start_mm is not None else workpiece.contour_start_mm
+    yaw = path.yaw_deg if path.yaw_deg is not None else workpiece.yaw_deg
+    return tuple(start), float(yaw)  # type: ignore[return-value]
+
+
+def knot_points_mm(knots: list[dict]) -> tuple[np.ndarray, np.ndarray]:
+    """(TCP points, traced surface points), each (n, 3) [mm]: the taught path and z_i = TCP z - SR."""
+    tcp = np.array([[k["x_mm"], k["y_mm"], k["z_mm"]] for k in knots], dtype=np.float64).reshape(-1, 3)
+    traced = np.array([[k["x_mm"], k["y_mm"], k["surface_z_mm"]] for k in knots], dtype=np.float64).reshape(-1, 3)
+    return tcp, traced
+
+
+def _segments(points: np.ndarray) -> np.ndarray:
+    """A polyline (n, 3) as viser line segments (n-1, 2, 3); a degenerate segment when n < 2."""
+    if len(points) < 2:
+        p = points[0] if len(points) else np.zeros(3)
+        return np.array([[p, p]], dtype=np.float32)
+    return np.stack([points[:-1], points[1:]], axis=1).astype(np.float32)
+
+
+# --- the live server ----------------------------------------------------------------------------
+
+
+class Viewer:
+    """One ViserServer on 127.0.0.1 (free port) whose scene follows the session chosen last.
+
+    Nodes are built once (arm per model signature, workpiece per id) and afterwards only their
+    position/wxyz/points/colours change, batched in `server.atomic()`.
+    """
+
+    def __init__(self, port: int = 0, workpieces: dict[str, Any] | None = None):
+        # Loopback only: viser has no auth and no origin check; the app proxies it same-origin.
+        self.server = viser.ViserServer(host="127.0.0.1", port=port, verbose=False)
+        self.port = self.server.get_port()
+        self.workpieces = workpieces or {}
+        self._lock = threading.RLock()
+        self._shown_id: str | None = None
+        self._signature: tuple | None = None
+        self._body_nodes: list[tuple[int, Any]] = []
+        self._tcp_site: int | None = None
+        self._workpiece_nodes: dict[str, Any] = {}
+        self._knot_count = -1
+        self.frames = 0
+        self.busy_s = 0.0  # wall time spent inside push_frame, for bench/viewer.py
+        self._build_static()
+
+    # static scene: table, lights, beams, knots, trace, true contour, TCP frame
+    def _build_static(self) -> None:
+        scene = self.server.scene
+        scene.set_up_direction("+z")
+        self.server.initial_camera.position = (0.9, -0.9, 0.7)
+        self.server.initial_camera.look_at = (0.35, 0.0, 0.05)
+        z = np.zeros((1, 2, 3), np.float32)
+        self.beams = scene.add_line_segments(
+            "/tool/beams", np.zeros((2, 2, 3), np.float32), np.tile(_BEAM_OFF, (2, 2, 1)), thickness=0.0015
+        )
+        self.true_contour = scene.add_line_segments("/contour/true", z, _TRUE_COLOR, thickness=0.0012)
+        self.trace = scene.add_line_segments("/contour/trace", z, _TRACE_COLOR, thickness=0.0015)
+        self.knots = scene.add_point_cloud(
+            "/contour/knots", np.zeros((1, 3), np.float32), _KNOT_COLOR, point_size=0.004,
+            point_shape="circle", precision="float32", visible=False,
+        )
+        self.tcp = scene.add_frame("/tool/tcp", axes_length=0.03, axes_radius=0.0015)
+
+    def _build_arm(self, model: mujoco.MjModel) -> None:
+        signature = model_signature(model)
+        if signature == self._signature:
+            return
+        for _, node in self._body_nodes:
+            node.remove()
+        self._body_nodes = []
+        scene = self.server.scene
+        for body in geom_meshes(model):
+            frame = scene.add_frame(f"/robot/{body.name}", show_axes=False)
+            for part in body.parts:
+                scene.add_mesh_simple(
+                    f"/robot/{body.name}/{part.name}", part.vertices, part.faces, color=part.rgb,
+                    opacity=None if part.opacity >= 1 else part.opacity,
+                )
+            self._body_nodes.append((body.body_id, frame))
+        sid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, TCP_SITE)
+        self._tcp_site = sid if sid >= 0 else None
+        self._signature = signature
+
+    def _show_workpiece(self, workpiece_id: str) -> None:
+        wp = self.workpieces.get(workpiece_id)
+        if wp is not None and workpiece_id not in self._workpiece_nodes:
+            mesh = wp.mesh
+            self._workpiece_nodes[workpiece_id] = self.server.scene.add_mesh_simple(
+                f"/workpiece/{workpiece_id}", np.asarray(mesh.vertices, np.float32) * MM,
+                np.asarray(mesh.faces, np.uint32), color=_WORKPIECE_COLOR,
+            )
+        for wid, node in self._workpiece_nodes.items():
+            node.visible = wid == workpiece_id
+
+    # --- called by the session manager ---------------------------------------------------------
+
+    @property
+    def shown_id(self) -> str | None:
+        return self._shown_id
+
+    def show(self, managed: Any) -> None:
+        """Point the scene at `managed` (a ManagedSession): its workpiece, contour, knots, arm."""
+        with self._lock:
+            self._shown_id = managed.id
+            self._knot_count = -1
+            cfg = managed.config
+            with self.server.atomic():
+                self._show_workpiece(cfg.workpiece_id)
+                wp = self.workpieces.get(cfg.workpiece_id)
+                if wp is not None:
+                    start, yaw = line_of(managed, wp)
+                    pts = true_contour_mm(wp, start, yaw, cfg.path.length_mm) * MM
+                    self.true_contour.points = _segments(pts)
+                self._set_knots(managed.knots)
+            self.server.flush()
+        engine = managed.engine
+        if engine is not None:
+            self.push_frame(managed, engine, True)
+
+    def push_frame(self, managed: Any, engine: Any, force: bool = False) -> None:
+        """Copy one pose of the engine into the scene if `managed` is the session being shown."""
+        if managed.id != self._shown_id:
+            return
+        t0 = time.perf_counter()
+        with self._lock:
+            if managed.id != self._shown_id:
+                return
+            if self._signature is None or force:
+                self._build_arm(engine.model)
+            xpos = engine.data.xpos
+            xquat = engine.data.xquat
+            beams = engine.beams_mm()
+            with self.server.atomic():
+                for body_id, node in self._body_nodes:
+                    node.position = xpos[body_id]
+                    node.wxyz = xquat[body_id]
+                pts = np.array([[b[0], b[1]] for b in beams], dtype=np.float32) * MM
+                self.beams.points = pts
+                self.beams.colors = np.stack([np.tile(_BEAM_ON if b[2] else _BEAM_OFF, (2, 1)) for b in beams])
+                if self._tcp_site is not None:
+                    self.tcp.position = engine.data.site_xpos[self._tcp_site]
+                    quat = np.zeros(4)
+                    mujoco.mju_mat2Quat(quat, engine.data.site_xmat[self._tcp_site])
+                    self.tcp.wxyz = quat
+                self._set_knots(managed.knots)
+            self.server.flush()
+        self.frames += 1
+        self.busy_s += time.perf_counter() - t0
+
+    def _set_knots(self, knots: list[dict]) -> None:
+        if len(knots) == self._knot_count:
+            return
+        self._knot_count = len(knots)
+        if not knots:
+            self.knots.visible = False
+            self.trace.points = np.zeros((1, 2, 3), np.float32)
+            return
+        tcp, traced = knot_points_mm(knots)
+        self.knots.points = (tcp * MM).astype(np.float32)  # the taught path: where the program sends the TCP
+        self.knots.visible = True
+        self.trace.points = _segments(traced * MM)  # the traced contour, to compare with the true one
+
+    def client_count(self) -> int:
+        return len(self.server.get_clients())
+
+    def stop(self) -> None:
+        self.server.stop()
