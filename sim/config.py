@@ -150,10 +150,30 @@ class PhysicsConfig:
 
 
 @dataclass(frozen=True, kw_only=True)
+class Placement:
+    """Where a built-in part's centre sits on the table and how it is turned [mm, deg]."""
+
+    x_mm: float = 400.0
+    y_mm: float = 0.0
+    yaw_deg: float = 0.0
+
+    def validate(self) -> "Placement":
+        _check_range("placement.x_mm", self.x_mm, (-600.0, 600.0))
+        _check_range("placement.y_mm", self.y_mm, (-600.0, 600.0))
+        _check_range("placement.yaw_deg", self.yaw_deg, (-360.0, 360.0))
+        r = math.hypot(self.x_mm, self.y_mm)
+        if not 250.0 <= r <= 550.0:
+            raise ConfigError("placement", f"the part's centre is {r:.1f} mm from the robot axis; place it "
+                              "250 to 550 mm away so the whole part is within the arm's reach")
+        return self
+
+
+@dataclass(frozen=True, kw_only=True)
 class TeachConfig:
     """One teaching session: the part, the tool, the line, the algorithm and the seed."""
 
     workpiece_id: str = "semicircle"
+    placement: Placement = field(default_factory=Placement)
     tool: ToolConfig = field(default_factory=ToolConfig)
     path: PathConfig = field(default_factory=PathConfig)
     algorithm: str = "dual_sensor"
@@ -161,6 +181,7 @@ class TeachConfig:
     physics: PhysicsConfig = field(default_factory=PhysicsConfig)
 
     def validate(self) -> "TeachConfig":
+        self.placement.validate()
         self.tool.validate()
         self.path.validate()
         from sim.algorithms import ALGORITHMS  # late import: algorithms depends on config
@@ -191,11 +212,12 @@ class TeachConfig:
         if path_d.get("start_mm") is not None:
             path_d["start_mm"] = tuple(float(v) for v in path_d["start_mm"])
         path = _sub(PathConfig, path_d, "path")
-        top = {f.name for f in fields(cls)} - {"tool", "path", "physics"}
+        placement = _sub(Placement, data.pop("placement", None) or {}, "placement")
+        top = {f.name for f in fields(cls)} - {"tool", "path", "physics", "placement"}
         unknown = set(data) - top
         if unknown:
             raise ConfigError(sorted(unknown)[0], f"unknown field; allowed: {sorted(top)}")
-        return cls(tool=tool, path=path, **data).validate()
+        return cls(tool=tool, path=path, placement=placement, **data).validate()
 
     def with_changes(self, **kw: Any) -> "TeachConfig":
         return replace(self, **kw)

@@ -50,7 +50,8 @@ class TeachSession:
     def __init__(self, config: TeachConfig, workpiece: Workpiece | None = None,
                  on_frame: Callable[["TeachSession"], None] | None = None):
         self.config = config.validate()
-        self.workpiece = workpiece if workpiece is not None else make_builtin(config.workpiece_id)
+        self.workpiece = (workpiece if workpiece is not None
+                          else make_builtin(config.workpiece_id, config.placement))
         tool, path = config.tool, config.path
         self.model = build_scene(self.workpiece.mesh, tool=tool, physics=config.physics)
         self.data = home_data(self.model)
@@ -152,6 +153,14 @@ class TeachSession:
             length = dist if 0.0 <= dist <= 2.0 * self.config.tool.sr_mm else sw.switch_mm
             out.append((start, start + direction * length, sw.state))
         return out
+
+    def truth_along_path_mm(self, s_mm: np.ndarray) -> np.ndarray:
+        """The true surface height [mm] at distances s_mm along the teaching line."""
+        s_mm = np.asarray(s_mm, dtype=float)
+        yaw = math.radians(self.yaw_deg)
+        x = self.start_xy[0] + s_mm * math.cos(yaw)
+        y = self.start_xy[1] + s_mm * math.sin(yaw)
+        return self.workpiece.height_mm(x, y)
 
     def tcp_pose_mm(self) -> np.ndarray:
         """Measured TCP [x_mm, y_mm, z_mm, yaw_deg]."""

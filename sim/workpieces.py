@@ -14,21 +14,8 @@ from typing import Callable
 import numpy as np
 import trimesh
 
+from sim.config import Placement
 from sim.transforms import rot_z
-
-
-@dataclass(frozen=True, kw_only=True)
-class Placement:
-    """Where the part's centre sits on the table and how it is turned [mm, deg]."""
-
-    x_mm: float = 400.0
-    y_mm: float = 0.0
-    yaw_deg: float = 0.0
-
-    def matrix(self) -> np.ndarray:
-        m = rot_z(self.yaw_deg)
-        m[:2, 3] = (self.x_mm, self.y_mm)
-        return m
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -166,7 +153,7 @@ def make_builtin(workpiece_id: str, placement: Placement = Placement()) -> Workp
     local = extrude_profile(prof.samples_u, prof.samples_h, prof.width_mm)
     # Centre the part's frame on its footprint so the placement is the centre, as for user meshes.
     centre = trans_matrix(-prof.length_mm / 2.0, 0.0)
-    world_from_local = placement.matrix() @ centre
+    world_from_local = placement_matrix(placement) @ centre
     mesh = local.copy()
     mesh.apply_transform(world_from_local)
     local_from_world = np.linalg.inv(world_from_local)
@@ -182,6 +169,13 @@ def make_builtin(workpiece_id: str, placement: Placement = Placement()) -> Workp
     return Workpiece(id=workpiece_id, name=prof.name, mesh=mesh, placement=placement,
                      contour_start_mm=(float(start[0]), float(start[1])), yaw_deg=placement.yaw_deg,
                      length_mm=prof.length_mm, height_fn=height_fn)
+
+
+def placement_matrix(placement: Placement) -> np.ndarray:
+    """World from part frame: turn by yaw about Z, then move the centre to (x, y)."""
+    m = rot_z(placement.yaw_deg)
+    m[:2, 3] = (placement.x_mm, placement.y_mm)
+    return m
 
 
 def trans_matrix(x: float, y: float) -> np.ndarray:

@@ -1,0 +1,150 @@
+"""`contour-teach teach`: run a teaching session headless and write the path document, CSV and plots."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from sim.config import ConfigError, PathConfig, ToolConfig, TeachConfig
+from sim.metrics import PAPER_RESULT
+
+_T, _P = ToolConfig(), PathConfig()
+
+
+def add_teach_parser(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser(
+        "teach", help="teach a contour headless (defaults: the paper's run on the semicircle)",
+        description="Teach a contour on the simulated Cobra s600 under MuJoCo physics. Lengths in mm, "
+                    "angles in degrees. Defaults reproduce the paper's run: semicircle R40, SDD 2.21 mm, "
+                    "DX 10 mm, SR 15 mm, 80 mm, margin 0.5 mm, ideal sensors.")
+    p.add_argument("--workpiece", default="semicircle",
+                   help="built-in part (semicircle, ramp, step, sine) or a mesh file (.stl .obj .ply .glb, mm)")
+    p.add_argument("--units", default="mm", choices=["mm", "m"], help="units of a mesh file (default mm)")
+    p.add_argument("--part-x-mm", type=float, default=400.0, help="part centre x on the table [mm] (default 400)")
+    p.add_argument("--part-y-mm", type=float, default=0.0, help="part centre y on the table [mm] (default 0)")
+    p.add_argument("--part-yaw-deg", type=float, default=0.0, help="part rotation about Z [deg] (default 0)")
+    p.add_argument("--sdd-mm", type=float, default=_T.sdd_mm, help="sensing distance difference [mm], 1-5 (default 2.21)")
+    p.add_argument("--dx-mm", type=float, default=_T.dx_mm, help="sensor spacing along travel [mm] (default 10)")
+    p.add_argument("--sr-mm", type=float, default=_T.sr_mm, help="sensor 1 sensing range [mm] (default 15)")
+    p.add_argument("--preset", default=_T.preset, choices=["ideal", "inductive"], help="sensor model (default ideal)")
+    p.add_argument("--start-x-mm", type=float, default=None, help="contour start x [mm] (default: the part's)")
+    p.add_argument("--start-y-mm", type=float, default=None, help="contour start y [mm] (default: the part's)")
+    p.add_argument("--yaw-deg", type=float, default=None,
+                   help="direction of travel in the X-Y plane [deg] (default: along the part)")
+    p.add_argument("--length-mm", type=float, default=_P.length_mm, help="contour length [mm] (default 80)")
+    p.add_argument("--margin-mm", type=float, default=_P.margin_mm, help="safety margin at both ends [mm] (default 0.5)")
+    p.add_argument("--step-mm", type=float, default=None, help="step length [mm] (default: SDD)")
+    p.add_argument("--approach-height-mm", type=float, default=None,
+                   help="TCP height where the approach starts [mm] (default: part top + SR + 20)")
+    p.add_argument("--max-steps", type=int, default=_P.max_steps, help="moves before giving up (default 400)")
+    p.add_argument("--algorithm", default="dual_sensor", help="teaching algorithm (default dual_sensor)")
+    p.add_argument("--seed", type=int, default=0, help="random seed of the sensor noise (default 0)")
+    p.add_argument("--out", type=Path, help="write the path document (JSON) here")
+    p.add_argument("--csv", type=Path, help="write one row per knot (CSV, units in the header) here")
+    p.add_argument("--plot", type=Path, help="write the paper's two plots (PNG) here")
+    p.add_argument("--quiet", action="store_true", help="no progress bar, no summary")
+    p.set_defaults(func=run_teach)
+
+
+def config_from_args(args: argparse.Namespace) -> TeachConfig:
+    start = None
+    if args.start_x_mm is not None or args.start_y_mm is not None:
+        if args.start_x_mm is None or args.start_y_mm is None:
+            raise ConfigError("path.start_mm", "give both --start-x-mm and --start-y-mm")
+        start = [args.start_x_mm, args.start_y_mm]
+    return TeachConfig.from_dict({
+        "workpiece_id": args.workpiece,
+        "placement": {"x_mm": args.part_x_mm, "y_mm": args.part_y_mm, "yaw_deg": args.part_yaw_deg},
+        "tool": {"sdd_mm": args.sdd_mm, "dx_mm": args.dx_mm, "sr_mm": args.sr_mm, "preset": args.preset},
+        "path": {"start_mm": start, "yaw_deg": args.yaw_deg, "length_mm": args.length_mm,
+                 "margin_mm": args.margin_mm, "step_mm": args.step_mm,
+                 "approach_height_mm": args.approach_height_mm, "max_steps": args.max_steps},
+        "algorithm": args.algorithm, "seed": args.seed,
+    })
+
+
+def load_workpiece(args: argparse.Namespace, config: TeachConfig):
+    """A built-in by name, or a user mesh file placed on the table."""
+    from sim.workpieces import builtin_ids, make_builtin
+
+    if args.workpiece in builtin_ids():
+        return make_builtin(args.workpiece, config.placement)
+    path = Path(args.workpiece)
+    if not path.is_file():
+        raise ConfigError("workpiece", f"{args.workpiece!r} is neither a built-in ({', '.join(builtin_ids())}) "
+                                       "nor a mesh file")
+    from sim.user_workpiece import workpiece_from_file
+
+    return workpiece_from_file(path, units=args.units, placement=config.placement)
+
+
+class _ProgressBar:
+    def __init__(self, stream):
+        self.stream = stream
+        self.enabled = stream.isatty()
+
+    def update(self, session) -> None:
+        if not self.enabled:
+            return
+        width = 30
+        filled = int(round(session.progress * width))
+        self.stream.write(f"\r[{'#' * filled}{'.' * (width - filled)}] {session.progress * 100:5.1f} %  "
+                          f"knots {len(session.knots):3d}  {session.mode:8s}")
+        self.stream.flush()
+
+    def close(self) -> None:
+        if self.enabled:
+            self.stream.write("\n")
+
+
+def summary_table(doc: dict) -> str:
+    m = doc["metrics"]
+    rows = [
+        ("knots", f"{m['n']}", f"{PAPER_RESULT['n']}"),
+        ("span [mm]", f"{m['span_mm']:.2f}", f"{PAPER_RESULT['span_mm']:.0f} (measuring distance)"),
+        ("mean of e^2, Eq. 15 [mm^2]", f"{m['mse_mm2']:.4f}", f"{PAPER_RESULT['mse_mm2']:.4f}"),
+        ("std of e, Eq. 16 [mm]", f"{m['std_mm']:.4f}", f"{PAPER_RESULT['std_mm']:.4f}"),
+        ("mean of e [mm]", f"{m['mean_mm']:.4f}", "-"),
+        ("rms of e [mm]", f"{m['rms_mm']:.4f}", "-"),
+        ("max |e| [mm]", f"{m['max_abs_mm']:.4f}", "-"),
+    ]
+    lines = [f"{'':30s} {'Contour Teach':>14s}   paper (Adept SCARA)"]
+    lines += [f"{a:30s} {b:>14s}   {c}" for a, b, c in rows]
+    lines.append(f"simulated {doc['sim_time_s']:.2f} s in {doc['physics_steps']} physics steps")
+    if doc.get("fault"):
+        lines.append(f"FAULT {doc['fault']['kind']}: {doc['fault']['message']}")
+    return "\n".join(lines)
+
+
+def run_teach(args: argparse.Namespace) -> int:
+    from sim.export import to_csv, to_json
+    from sim.plots import plot_png
+    from sim.teach import TeachSession
+
+    try:
+        config = config_from_args(args)
+        workpiece = load_workpiece(args, config)
+    except (ConfigError, ValueError) as e:
+        print(f"contour-teach teach: error: {e}", file=sys.stderr)
+        return 2
+    bar = _ProgressBar(sys.stderr) if not args.quiet else None
+    session = TeachSession(config, workpiece=workpiece)
+    while not session.done:
+        session.step()
+        if bar:
+            bar.update(session)
+    if bar:
+        bar.close()
+    doc = session.document()
+    for path, payload in ((args.out, lambda: to_json(doc)), (args.csv, lambda: to_csv(doc))):
+        if path is not None:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            path.write_text(payload())
+    if args.plot is not None:
+        args.plot.parent.mkdir(parents=True, exist_ok=True)
+        args.plot.write_bytes(plot_png(doc, session.truth_along_path_mm))
+    if not args.quiet:
+        print(summary_table(doc))
+    return 1 if doc.get("fault") else 0

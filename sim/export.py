@@ -1,0 +1,92 @@
+"""Path documents out: JSON (the document itself), CSV (one row per knot, units in the header) and V+."""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+from typing import Any
+
+CSV_COLUMNS = [
+    ("i", "i"), ("s_mm", "s_mm"), ("x_mm", "x_mm"), ("y_mm", "y_mm"), ("z_mm", "z_mm"), ("yaw_deg", "yaw_deg"),
+    ("j1_deg", None), ("j2_deg", None), ("j3_mm", None), ("j4_deg", None),
+    ("s1", "s1"), ("s2", "s2"), ("mode", "mode"), ("slope_deg", "slope_deg"),
+    ("surface_z_mm", "surface_z_mm"), ("truth_z_mm", "truth_z_mm"), ("error_mm", "error_mm"),
+]
+
+
+def to_json(doc: dict[str, Any]) -> str:
+    """The path document as JSON (NaN is not JSON: refuse it rather than write a file nobody can read)."""
+    return json.dumps(doc, indent=2, allow_nan=False)
+
+
+def _safe_cell(v: Any) -> Any:
+    """Spreadsheets run cells that begin with = + - @ as formulas; numbers are kept, text is quoted."""
+    if isinstance(v, bool):
+        return int(v)
+    if isinstance(v, (int, float)):
+        return v
+    text = str(v)
+    if text[:1] in ("=", "+", "-", "@", "\t", "\r"):
+        return "'" + text
+    return text
+
+
+def to_csv(doc: dict[str, Any]) -> str:
+    """One header line whose names carry their units, then one row per knot."""
+    out = io.StringIO()
+    w = csv.writer(out, lineterminator="\n")
+    w.writerow([name for name, _ in CSV_COLUMNS])
+    for k in doc["knots"]:
+        row = []
+        for name, key in CSV_COLUMNS:
+            if key is None:
+                v = k["joints"][["j1_deg", "j2_deg", "j3_mm", "j4_deg"].index(name)]
+            else:
+                v = k[key]
+            if isinstance(v, float):
+                v = round(v, 4)
+            row.append(_safe_cell(v))
+        w.writerow(row)
+    return out.getvalue()
+
+
+def vplus_name(name: str) -> str:
+    """A V+ program name: lower-case letters, digits, '.' and '_', starting with a letter, 15 chars."""
+    cleaned = "".join(c if c.isalnum() or c in "._" else "_" for c in name.lower())
+    cleaned = cleaned.lstrip("._0123456789") or "contour"
+    return cleaned[:15]
+
+
+def to_vplus(doc: dict[str, Any], program: str = "contour", speed_pct: float = 20.0,
+             appro_mm: float = 50.0) -> str:
+    """A V+ program: the knots as TRANS locations, SPEED, APPRO, a MOVES loop and DEPART (GUIDE §7).
+
+    TRANS(x, y, z, yaw, pitch, roll): the tool points down (pitch 180) with the taught yaw."""
+    knots = doc["knots"]
+    n = len(knots)
+    if n == 0:
+        raise ValueError("a V+ program needs at least one knot")
+    name = vplus_name(program)
+    tool = doc.get("params", {}).get("tool", {})
+    lines = [
+        f".PROGRAM {name}()",
+        f"    ; taught by Contour Teach: {n} knots, SDD {float(tool.get('sdd_mm', math.nan)):.2f} mm, "
+        f"workpiece {doc.get('workpiece', {}).get('id', '?')}",
+        "    ; TRANS(x, y, z, yaw, pitch, roll) in mm and degrees, robot base frame",
+        f"    SPEED {speed_pct:g} ALWAYS",
+    ]
+    for idx, k in enumerate(knots, start=1):
+        lines.append(f"    SET kp[{idx}] = TRANS({k['x_mm']:.3f}, {k['y_mm']:.3f}, {k['z_mm']:.3f}, "
+                     f"{k['yaw_deg']:.3f}, 180, 0)")
+    lines += [
+        f"    APPRO kp[1], {appro_mm:g}",
+        f"    FOR i = 1 TO {n}",
+        "        MOVES kp[i]",
+        "    END",
+        f"    DEPART {appro_mm:g}",
+        ".END",
+        "",
+    ]
+    return "\n".join(lines)
