@@ -185,10 +185,11 @@ def _glb_instanced_triangles(header: dict, max_faces: int) -> int:
                 raise MeshError(422, "the GLB's node graph is not a tree (a node has several parents): export it again")
     # With one parent per node each node is visited at most once by any traversal, so summing over
     # all nodes bounds the instanced triangles trimesh can build.
-    instanced = sum(mesh_tris[int(n["mesh"])] for n in nodes if "mesh" in n)
+    mesh_nodes = [n for n in nodes if "mesh" in n]
+    instanced = sum(mesh_tris[int(n["mesh"])] for n in mesh_nodes)
     total = max(instanced, sum(mesh_tris))
     if total > max_faces:
-        what = "instanced faces" if instanced > sum(mesh_tris) else "faces"
+        what = f"instanced faces (counting all {len(mesh_nodes)} node instances)" if len(mesh_nodes) > 1 else "faces"
         raise _too_many(total, max_faces, what)
     return total
 
@@ -224,7 +225,9 @@ def _parse(data: bytes, file_type: str) -> trimesh.Scene:
         # materials would decode embedded images with PIL (a decompression bomb); we need none
         kwargs["skip_materials"] = True
     try:
-        scene = trimesh.load_scene(io.BytesIO(data), file_type=file_type, **kwargs)
+        # garbage floats make trimesh's normal computations warn; the checks below decide
+        with np.errstate(all="ignore"):
+            scene = trimesh.load_scene(io.BytesIO(data), file_type=file_type, **kwargs)
     except MeshError:
         raise
     except Exception as exc:  # any parser failure on untrusted bytes is the file's fault, not ours
@@ -251,7 +254,7 @@ def _flatten(scene: trimesh.Scene, max_faces: int, warnings: list[str]) -> tuple
         instances.append((np.asarray(transform, dtype=np.float64), geom))
     # counted on the graph first: flattening 2000 instances would allocate them all
     if total > max_faces:
-        raise _too_many(total, max_faces, "instanced faces" if len(instances) > len(scene.geometry) else "faces")
+        raise _too_many(total, max_faces, f"instanced faces (counting all {len(instances)} instances)" if len(instances) > 1 else "faces")
     if skipped:
         warnings.append(f"ignored {skipped} non-triangle item(s) (points or lines)")
     verts, faces, offset = [], [], 0
@@ -317,6 +320,11 @@ def load_user_mesh(
             "export the part again as a triangle mesh",
         )
     vertices *= UNITS_TO_MM[units]
+    # size first, on the referenced vertices: absurd coordinates (1e38 from a garbage STL) would
+    # overflow trimesh's vertex merging, and a refusal should not cost a full processing pass
+    used = np.zeros(len(vertices), dtype=bool)
+    used[faces.ravel()] = True
+    _check_extent(vertices[used], units, min_extent_mm, max_extent_mm)
 
     # process=True merges duplicate vertices; NaN were refused above because processing drops them silently
     mesh = trimesh.Trimesh(vertices=vertices, faces=faces, process=True, validate=False)
@@ -329,7 +337,7 @@ def load_user_mesh(
     if len(mesh.faces) == 0 or len(mesh.vertices) < 4:
         raise MeshError(422, "the mesh has fewer than 4 distinct vertices or no faces with area: it is not a solid part")
 
-    _check_size(mesh, units, min_extent_mm, max_extent_mm)
+    _check_flat(mesh)
 
     if mesh.is_watertight:
         if mesh.volume < 0:
@@ -352,9 +360,12 @@ def load_user_mesh(
     )
 
 
-def _check_size(mesh: trimesh.Trimesh, units: str, min_extent_mm: float, max_extent_mm: float) -> None:
-    ext = mesh.extents
+def _check_extent(vertices_mm: np.ndarray, units: str, min_extent_mm: float, max_extent_mm: float) -> None:
+    with np.errstate(over="ignore", invalid="ignore"):
+        ext = np.ptp(vertices_mm, axis=0)
     biggest = float(ext.max())
+    if not np.isfinite(ext).all():  # finite coordinates whose differences overflow
+        raise MeshError(422, "the part is too large: its coordinates are astronomically big; check the export units")
     dims = " x ".join(f"{e:.4g}" for e in ext)
     if biggest < min_extent_mm:
         hint = "scale it up"
@@ -366,6 +377,9 @@ def _check_size(mesh: trimesh.Trimesh, units: str, min_extent_mm: float, max_ext
         if units == "m" and min_extent_mm <= biggest / 1000:
             hint = f"the file looks like it is in millimetres already: upload it again with units=mm (it would be {biggest / 1000:.4g} mm)"
         raise MeshError(422, f"the part is too large: {dims} mm, no extent may exceed {max_extent_mm:g} mm (the arm reaches 600 mm); {hint}")
+
+
+def _check_flat(mesh: trimesh.Trimesh) -> None:
     # thinnest principal direction of the vertex cloud: coplanar meshes have ~0 and MuJoCo refuses them
     centred = mesh.vertices - mesh.vertices.mean(axis=0)
     _, _, vt = np.linalg.svd(centred[:: max(1, len(centred) // 20000)], full_matrices=False)
