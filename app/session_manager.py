@@ -9,6 +9,7 @@ import time
 import uuid
 from typing import Any, Callable
 
+from app.geometry import line_of, true_contour_mm
 from sim.config import ConfigError, TeachConfig
 from sim.teach import TeachFault, TeachSession
 
@@ -65,6 +66,7 @@ class ManagedSession:
         session_id: str,
         params: dict[str, Any],
         config: TeachConfig,
+        workpiece: Any,
         speed: float,
         frame_sink: Callable[["ManagedSession", TeachSession, bool], None] | None,
         frame_period_s: float,
@@ -72,6 +74,7 @@ class ManagedSession:
         self.id = session_id
         self.params = params  # the request as given (unset fields left to the engine's defaults)
         self.config = config
+        self.workpiece = workpiece  # the catalogue's copy, for the true contour (the engine builds its own)
         self.speed = speed
         self.created_at = time.time()
         self.state = "created"
@@ -130,7 +133,14 @@ class ManagedSession:
             **self.summary(),
             "params": self.params,
             "knots": self.knots,
+            "true_contour_mm": self.true_contour(),
         }
+
+    def true_contour(self) -> dict[str, list[float]]:
+        """The real surface along the line, s_mm against z_mm (the paper's first plot, dense)."""
+        start, yaw = line_of(self.engine, self.config, self.workpiece)
+        rows = true_contour_mm(self.workpiece, start, yaw, self.config.path.length_mm)
+        return {"s_mm": rows[:, 0].round(3).tolist(), "z_mm": rows[:, 3].round(3).tolist()}
 
     # --- transitions (called from request threads) -------------------------------------------
 
@@ -277,13 +287,13 @@ class SessionManager:
     def __init__(
         self,
         max_sessions: int,
-        workpiece_ids: list[str],
+        workpieces: dict[str, Any],
         frame_sink: Callable[[ManagedSession, TeachSession, bool], None] | None = None,
         frame_hz: float = 30.0,
         on_start: Callable[[ManagedSession], None] | None = None,
     ):
         self.max_sessions = max_sessions
-        self.workpiece_ids = list(workpiece_ids)
+        self.workpieces = workpieces
         self._frame_sink = frame_sink
         self._frame_period_s = 1.0 / frame_hz
         self._on_start = on_start
@@ -293,9 +303,11 @@ class SessionManager:
     def create(self, params: dict[str, Any], speed: float) -> ManagedSession:
         """Validate through the engine (ConfigError propagates) and register a created session."""
         config = TeachConfig.from_dict(params)
-        if config.workpiece_id not in self.workpiece_ids:
+        if config.workpiece_id not in self.workpieces:
             # TeachConfig leaves the catalogue to sim.workpieces; say it here as the engine would.
-            raise ConfigError("workpiece_id", f"unknown workpiece {config.workpiece_id!r}; built-ins: {self.workpiece_ids}")
+            raise ConfigError(
+                "workpiece_id", f"unknown workpiece {config.workpiece_id!r}; built-ins: {sorted(self.workpieces)}"
+            )
         with self._lock:
             live = sum(1 for s in self._sessions.values() if s.state in LIVE_STATES)
             if live >= self.max_sessions:
@@ -304,7 +316,8 @@ class SessionManager:
                     f"({live} are); stop or delete one first"
                 )
             session = ManagedSession(
-                uuid.uuid4().hex, params, config, speed, self._frame_sink, self._frame_period_s
+                uuid.uuid4().hex, params, config, self.workpieces[config.workpiece_id], speed,
+                self._frame_sink, self._frame_period_s
             )
             self._sessions[session.id] = session
         return session

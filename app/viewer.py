@@ -19,7 +19,6 @@ millimetre values from the engine (workpiece mesh, beams, knots) are divided by 
 from __future__ import annotations
 
 import logging
-import math
 import threading
 import time
 from dataclasses import dataclass, field
@@ -30,6 +29,7 @@ import numpy as np
 import trimesh
 import viser
 
+from app.geometry import line_of, true_contour_mm
 from sim.robot import GROUP_TABLE, TCP_SITE
 
 log = logging.getLogger(__name__)
@@ -159,28 +159,6 @@ def model_signature(model: mujoco.MjModel) -> tuple:
     )
 
 
-def true_contour_mm(workpiece: Any, start_mm: Any, yaw_deg: float, length_mm: float, n: int = 241) -> np.ndarray:
-    """Points (n, 3) [mm] of the real surface under the path line: x, y along yaw, z = height_mm."""
-    s = np.linspace(0.0, float(length_mm), n)
-    yaw = math.radians(float(yaw_deg))
-    x = float(start_mm[0]) + s * math.cos(yaw)
-    y = float(start_mm[1]) + s * math.sin(yaw)
-    z = np.array([float(np.asarray(workpiece.height_mm(xi, yi)).reshape(-1)[0]) for xi, yi in zip(x, y)])
-    pts = np.stack([x, y, z], axis=1)
-    return pts[np.isfinite(pts).all(axis=1)]
-
-
-def line_of(managed: Any, workpiece: Any) -> tuple[tuple[float, float], float]:
-    """Start [mm] and yaw [deg] of the teaching line: the engine's once built, else config or part default."""
-    engine = managed.engine
-    if engine is not None:
-        return tuple(engine.start_xy), float(engine.yaw_deg)  # type: ignore[return-value]
-    path = managed.config.path
-    start = path.start_mm if path.start_mm is not None else workpiece.contour_start_mm
-    yaw = path.yaw_deg if path.yaw_deg is not None else workpiece.yaw_deg
-    return tuple(start), float(yaw)  # type: ignore[return-value]
-
-
 def knot_points_mm(knots: list[dict]) -> tuple[np.ndarray, np.ndarray]:
     """(TCP points, traced surface points), each (n, 3) [mm]: the taught path and z_i = TCP z - SR."""
     tcp = np.array([[k["x_mm"], k["y_mm"], k["z_mm"]] for k in knots], dtype=np.float64).reshape(-1, 3)
@@ -226,8 +204,12 @@ class Viewer:
     def _build_static(self) -> None:
         scene = self.server.scene
         scene.set_up_direction("+z")
-        self.server.initial_camera.position = (0.9, -0.9, 0.7)
-        self.server.initial_camera.look_at = (0.35, 0.0, 0.05)
+        # Framed on the part (built-ins sit at x = 400 mm) with the arm in view behind it.
+        self.server.initial_camera.position = (0.62, -0.42, 0.32)
+        self.server.initial_camera.look_at = (0.36, 0.0, 0.06)
+        # The page owns every control; keep viser's own panel out of the way.
+        self.server.gui.configure_theme(show_logo=False, show_share_button=False)
+        self.server.gui.main_panel.minimize()
         z = np.zeros((1, 2, 3), np.float32)
         self.beams = scene.add_line_segments(
             "/tool/beams", np.zeros((2, 2, 3), np.float32), np.tile(_BEAM_OFF, (2, 2, 1)), thickness=0.0015
@@ -287,8 +269,8 @@ class Viewer:
                 self._show_workpiece(cfg.workpiece_id)
                 wp = self.workpieces.get(cfg.workpiece_id)
                 if wp is not None:
-                    start, yaw = line_of(managed, wp)
-                    pts = true_contour_mm(wp, start, yaw, cfg.path.length_mm) * MM
+                    start, yaw = line_of(managed.engine, cfg, wp)
+                    pts = true_contour_mm(wp, start, yaw, cfg.path.length_mm)[:, 1:] * MM
                     self.true_contour.points = _segments(pts)
                 self._set_knots(managed.knots)
             self.server.flush()

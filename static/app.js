@@ -1,0 +1,341 @@
+// Contour Teach page logic: the form → POST /api/sessions, live state by server-sent events, results by uPlot.
+"use strict";
+
+const $ = (id) => document.getElementById(id);
+const PAPER = { n: 35, mse_mm2: 13.7015, std_mm: 4.1247 };
+const LIVE = ["created", "running", "paused"];
+
+let workpieces = [];
+let current = null;      // id of the session this page follows (and its viewer shows)
+let currentState = null;
+let events = null;       // EventSource of the current session
+let plots = [];
+
+// --- API ---------------------------------------------------------------------------------------
+
+class ApiError extends Error {}
+
+async function api(method, url, body) {
+  const opts = { method, headers: {} };
+  if (body !== undefined) {
+    opts.headers["Content-Type"] = "application/json";
+    opts.body = JSON.stringify(body);
+  }
+  let res;
+  try {
+    res = await fetch(url, opts);
+  } catch (e) {
+    throw new ApiError(`The server did not answer (${e.message}). Is contour-teach serve running?`);
+  }
+  if (res.status === 204) return null;
+  let data = null;
+  try { data = await res.json(); } catch (_) { /* not JSON */ }
+  if (!res.ok) {
+    const detail = data && data.detail !== undefined
+      ? (typeof data.detail === "string" ? data.detail : JSON.stringify(data.detail))
+      : res.statusText;
+    throw new ApiError(`${describeStatus(res.status)}: ${detail}`);
+  }
+  return data;
+}
+
+function describeStatus(code) {
+  return {
+    404: "Not found", 409: "Not possible now", 422: "Invalid parameter",
+    429: "Too many sessions", 500: "Server error",
+  }[code] || `Error ${code}`;
+}
+
+function showError(msg) {
+  const box = $("error");
+  box.textContent = msg;
+  box.hidden = !msg;
+}
+
+// --- the form ----------------------------------------------------------------------------------
+
+function numberField(id, label) {
+  const el = $(id);
+  if (el.validity && el.validity.badInput) throw new ApiError(`${label}: not a number`);
+  if (el.value === "") return undefined;
+  return Number(el.value);
+}
+
+function buildRequest() {
+  const body = { workpiece_id: $("workpiece_id").value, tool: {}, path: {} };
+  const put = (obj, key, value) => { if (value !== undefined) obj[key] = value; };
+  put(body.tool, "sdd_mm", numberField("sdd_mm", "Tool SDD"));
+  put(body.tool, "dx_mm", numberField("dx_mm", "Tool DX"));
+  put(body.tool, "sr_mm", numberField("sr_mm", "Tool SR"));
+  body.tool.preset = $("preset").value;
+  const x = numberField("start_x_mm", "Path start x");
+  const y = numberField("start_y_mm", "Path start y");
+  if ((x === undefined) !== (y === undefined)) throw new ApiError("Path start: give both x and y, or leave both empty");
+  if (x !== undefined) body.path.start_mm = [x, y];
+  put(body.path, "yaw_deg", numberField("yaw_deg", "Path yaw"));
+  put(body.path, "length_mm", numberField("length_mm", "Path length"));
+  put(body.path, "margin_mm", numberField("margin_mm", "Path margin"));
+  put(body, "speed", numberField("speed", "Speed"));
+  put(body, "seed", numberField("seed", "Seed"));
+  return body;
+}
+
+function fillDefaults(defaults) {
+  const t = defaults.tool || {}, p = defaults.path || {};
+  $("sdd_mm").value = t.sdd_mm ?? "";
+  $("dx_mm").value = t.dx_mm ?? "";
+  $("sr_mm").value = t.sr_mm ?? "";
+  if (t.preset) $("preset").value = t.preset;
+  $("length_mm").value = p.length_mm ?? "";
+  $("margin_mm").value = p.margin_mm ?? "";
+  $("seed").value = defaults.seed ?? 0;
+  if (defaults.workpiece_id) $("workpiece_id").value = defaults.workpiece_id;
+  updatePlaceholders();
+}
+
+function updatePlaceholders() {
+  const wp = workpieces.find((w) => w.id === $("workpiece_id").value);
+  if (!wp) return;
+  $("start_x_mm").placeholder = wp.contour_start_mm[0].toFixed(1);
+  $("start_y_mm").placeholder = wp.contour_start_mm[1].toFixed(1);
+  $("yaw_deg").placeholder = wp.yaw_deg.toFixed(1);
+}
+
+// --- live state --------------------------------------------------------------------------------
+
+function setSensor(id, on) {
+  const el = $(id);
+  el.classList.toggle("on", !!on);
+  el.querySelector(".onoff").textContent = on ? "on" : "off";
+  el.querySelector(".volts").textContent = on ? "24 V" : "0 V";
+}
+
+function applyStatus(st) {
+  if (st.id !== current) return;
+  currentState = st.state;
+  $("session-id").textContent = st.id.slice(0, 8);
+  $("state").textContent = st.state;
+  $("state").dataset.state = st.state;
+  $("mode").textContent = st.mode || "—";
+  $("progress").value = st.progress || 0;
+  setSensor("s1", st.s1);
+  setSensor("s2", st.s2);
+  if (st.knot_count !== undefined) $("knot-count").textContent = st.knot_count;
+  if (st.error) showError(`Session ${st.state}: ${st.error}`);
+  updateButtons();
+}
+
+function updateButtons() {
+  $("btn-pause").disabled = currentState !== "running";
+  $("btn-resume").disabled = currentState !== "paused";
+  $("btn-stop").disabled = !LIVE.includes(currentState);
+}
+
+function follow(id) {
+  if (events) { events.close(); events = null; }
+  current = id;
+  const es = new EventSource(`/api/sessions/${id}/events`);
+  events = es;
+  es.addEventListener("status", (e) => applyStatus(JSON.parse(e.data)));
+  es.addEventListener("knot", (e) => {
+    const k = JSON.parse(e.data).knot;
+    const el = $("knot-count");
+    el.textContent = String(Math.max(Number(el.textContent) || 0, k.i + 1));
+  });
+  es.addEventListener("end", () => {
+    es.close();
+    if (events === es) events = null;
+    loadDetail(id);
+    refreshList();
+  });
+  // The stream ends itself after "end"; any other error (deleted session, server gone): stop
+  // reconnecting and read the state once instead.
+  es.onerror = () => {
+    es.close();
+    if (events === es) events = null;
+    loadDetail(id).catch(() => {});
+  };
+}
+
+async function loadDetail(id) {
+  try {
+    const d = await api("GET", `/api/sessions/${id}`);
+    if (id !== current) return;
+    applyStatus(d);
+    $("knot-count").textContent = d.knots.length;
+    if (d.state === "done" || d.state === "failed" || d.state === "stopped") renderResults(d);
+  } catch (e) {
+    showError(e.message);
+  }
+}
+
+// --- results -----------------------------------------------------------------------------------
+
+const fmt = (v, digits = 2) => (v === null || v === undefined || Number.isNaN(v) ? "—" : Number(v).toFixed(digits));
+
+function renderResults(d) {
+  $("results").hidden = false;
+  $("result-state").textContent = `(${d.state}${d.error ? ": " + d.error : ""})`;
+  const m = d.metrics || {};
+  $("metric-n").textContent = m.n ?? d.knots.length;
+  $("metric-mse").textContent = fmt(m.mse_mm2);
+  $("metric-std").textContent = fmt(m.std_mm);
+  $("metric-max").textContent = fmt(m.max_abs_mm);
+  $("metric-span").textContent = fmt(m.span_mm, 1);
+  drawPlots(d);
+}
+
+function drawPlots(d) {
+  plots.forEach((p) => p.destroy());
+  plots = [];
+  const width = Math.min(620, Math.max(320, (document.body.clientWidth - 80) / 2));
+  const knots = d.knots || [];
+  const ks = knots.map((k) => k.s_mm);
+  const traced = knots.map((k) => k.surface_z_mm);
+  const errs = knots.map((k) => k.error_mm);
+  const truth = d.true_contour_mm || { s_mm: [], z_mm: [] };
+  const axes = (ylabel) => [
+    { label: "s along the path [mm]" },
+    { label: ylabel },
+  ];
+  const joined = uPlot.join([[truth.s_mm, truth.z_mm], [ks, traced]]);
+  plots.push(new uPlot({
+    width, height: 280, scales: { x: { time: false } }, axes: axes("height [mm]"),
+    series: [
+      {},
+      { label: "true geometry w", stroke: "#2f6fed", width: 2, spanGaps: true, points: { show: false } },
+      { label: "traced z", stroke: "#f07c00", width: 1.5, spanGaps: true, points: { show: true, size: 6, fill: "#f07c00" } },
+    ],
+  }, joined, $("plot-contour")));
+  plots.push(new uPlot({
+    width, height: 280, scales: { x: { time: false } }, axes: axes("ε [mm]"),
+    series: [
+      {},
+      { label: "ε = w − z", stroke: "#c0392b", width: 1.5, points: { show: true, size: 6, fill: "#c0392b" } },
+    ],
+  }, [ks, errs], $("plot-error")));
+}
+
+// --- sessions list -----------------------------------------------------------------------------
+
+async function refreshList() {
+  let rows;
+  try {
+    rows = await api("GET", "/api/sessions");
+  } catch (e) {
+    return; // the next poll will say it again if the server is gone
+  }
+  const tbody = $("session-list").querySelector("tbody");
+  tbody.replaceChildren(...rows.slice().reverse().map((s) => {
+    const tr = document.createElement("tr");
+    tr.dataset.id = s.id;
+    if (s.id === current) tr.className = "current";
+    const cells = [s.id.slice(0, 8), s.workpiece_id, s.state, `${Math.round(100 * s.progress)} %`, s.knot_count,
+      s.metrics ? fmt(s.metrics.mse_mm2) : "—"];
+    cells.forEach((text, i) => {
+      const td = document.createElement("td");
+      td.textContent = text;
+      if (i === 0) td.className = "id";
+      tr.appendChild(td);
+    });
+    const td = document.createElement("td");
+    const view = document.createElement("button");
+    view.textContent = "view";
+    view.type = "button";
+    view.onclick = () => select(s.id);
+    const del = document.createElement("button");
+    del.textContent = "delete";
+    del.type = "button";
+    del.onclick = () => remove(s.id);
+    td.append(view, " ", del);
+    tr.appendChild(td);
+    return tr;
+  }));
+}
+
+async function select(id) {
+  showError("");
+  try {
+    await api("POST", `/api/sessions/${id}/view`);
+    $("results").hidden = true;
+    follow(id);
+    await loadDetail(id);
+    refreshList();
+  } catch (e) {
+    showError(e.message);
+  }
+}
+
+async function remove(id) {
+  try {
+    await api("DELETE", `/api/sessions/${id}`);
+    if (id === current) {
+      if (events) events.close();
+      current = null;
+      currentState = null;
+      updateButtons();
+    }
+  } catch (e) {
+    showError(e.message);
+  }
+  refreshList();
+}
+
+// --- buttons -----------------------------------------------------------------------------------
+
+async function startSession(ev) {
+  ev.preventDefault();
+  showError("");
+  try {
+    const body = buildRequest();
+    const created = await api("POST", "/api/sessions", body);
+    $("results").hidden = true;
+    $("knot-count").textContent = "0";
+    current = created.id;
+    applyStatus(created);
+    follow(created.id);
+    await api("POST", `/api/sessions/${created.id}/start`);
+    refreshList();
+  } catch (e) {
+    showError(e.message);
+  }
+}
+
+function control(action) {
+  return async () => {
+    if (!current) return;
+    showError("");
+    try {
+      applyStatus(await api("POST", `/api/sessions/${current}/${action}`));
+    } catch (e) {
+      showError(e.message);
+    }
+    refreshList();
+  };
+}
+
+async function init() {
+  $("params").addEventListener("submit", startSession);
+  $("btn-pause").onclick = control("pause");
+  $("btn-resume").onclick = control("resume");
+  $("btn-stop").onclick = control("stop");
+  $("workpiece_id").onchange = updatePlaceholders;
+  updateButtons();
+  try {
+    workpieces = await api("GET", "/api/workpieces");
+    $("workpiece_id").replaceChildren(...workpieces.map((w) => {
+      const o = document.createElement("option");
+      o.value = w.id;
+      o.textContent = w.name;
+      return o;
+    }));
+    fillDefaults(await api("GET", "/api/sessions/defaults"));
+  } catch (e) {
+    showError(e.message);
+  }
+  refreshList();
+  setInterval(refreshList, 2000);
+  document.body.dataset.ready = "1";
+}
+
+init();
