@@ -65,8 +65,9 @@ class TeachSession:
         self.start_xy = tuple(path.start_mm) if path.start_mm is not None else self.workpiece.contour_start_mm
         self.yaw_deg = path.yaw_deg if path.yaw_deg is not None else self.workpiece.yaw_deg
         self.step_mm = config.step_mm
+        self._top_mm = self.workpiece.top_mm  # cached: trimesh re-hashes the mesh on every bounds call
         self.approach_z_mm = (path.approach_height_mm if path.approach_height_mm is not None
-                              else self.workpiece.top_mm + tool.sr_mm + 20.0)
+                              else self._top_mm + tool.sr_mm + 20.0)
         self.c_wo = workobject_frame(self.start_xy, self.yaw_deg)
         self.tool_t = tool_transform(tool.length_mm)
         self.p = trans(path.margin_mm, 0.0, self.approach_z_mm)  # P(0), the TCP in the path frame
@@ -101,7 +102,7 @@ class TeachSession:
         if self.phase == "done":
             return 1.0
         if self.phase == "approach":
-            span = max(self.approach_z_mm - self.workpiece.top_mm - self.config.tool.sr_mm, 1e-9)
+            span = max(self.approach_z_mm - self._top_mm - self.config.tool.sr_mm, 1e-9)
             return 0.1 * min(1.0, max(0.0, (self.approach_z_mm - self.p[2, 3]) / span))
         return 0.1 + 0.9 * min(1.0, (self.p[0, 3] - self.config.path.margin_mm) / self.travel_mm)
 
@@ -221,11 +222,24 @@ class TeachSession:
     def _frame(self, _sim_time: float) -> None:
         self.on_frame(self)
 
+    def ranges_mm(self) -> tuple[float, float]:
+        """What the two rangefinders measure now [mm]; -1 where nothing is under the beam."""
+        sd, adr = self.data.sensordata, self.model.sensor_adr
+        vals = [float(sd[adr[i]]) for i in self._sensor_ids]
+        return tuple(v * 1000.0 if v >= 0.0 else -1.0 for v in vals)
+
     def _read_sensors(self) -> None:
-        sd = self.data.sensordata
-        adr = self.model.sensor_adr
-        self.s1 = self.switches[0].read(float(sd[adr[self._sensor_ids[0]]]) * 1000.0 if sd[adr[self._sensor_ids[0]]] >= 0 else -1.0)
-        self.s2 = self.switches[1].read(float(sd[adr[self._sensor_ids[1]]]) * 1000.0 if sd[adr[self._sensor_ids[1]]] >= 0 else -1.0)
+        d1, d2 = self.ranges_mm()
+        self.s1 = self.switches[0].read(d1)
+        self.s2 = self.switches[1].read(d2)
+
+    def jog_to(self, x_mm: float, y_mm: float, z_mm: float, yaw_deg: float) -> tuple[bool, bool]:
+        """Move the TCP to a pose under physics (like jogging from a pendant) and read both sensors at rest."""
+        flange = np.array([x_mm, y_mm, z_mm + self.config.tool.length_mm, yaw_deg])
+        q = ik(flange, self.driver.joints(), COBRA_S600)
+        self.driver.move_joints(q, self._frame if self.on_frame is not None else None)
+        self._read_sensors()
+        return self.s1, self.s2
 
     def _check_clearance(self, tcp_from: np.ndarray, tcp_to: np.ndarray) -> None:
         """Fault before a sensor face would come within min_clearance_mm of the part.
@@ -256,7 +270,7 @@ class TeachSession:
                                           f"(minimum {limit:g} mm); stopped before touching")
 
     def _surface_z_mm(self, x_mm: float, y_mm: float, z_mm: float) -> float | None:
-        top = max(z_mm, self.workpiece.top_mm) / 1000.0 + 0.05
+        top = max(z_mm, self._top_mm) / 1000.0 + 0.05
         pnt = np.array([x_mm / 1000.0, y_mm / 1000.0, top])
         dist = mujoco.mj_ray(self.model, self.data, pnt, np.array([0.0, 0.0, -1.0]), self._geomgroup, 1, -1,
                              self._geomid)

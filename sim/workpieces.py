@@ -149,7 +149,22 @@ def make_builtin(workpiece_id: str, placement: Placement = Placement()) -> Workp
     """A built-in part placed on the table (KeyError with the known ids for an unknown one)."""
     if workpiece_id not in PROFILES:
         raise KeyError(f"unknown workpiece {workpiece_id!r}; built-ins: {builtin_ids()}")
-    prof = PROFILES[workpiece_id]()
+    return profile_workpiece(workpiece_id, PROFILES[workpiece_id](), placement)
+
+
+def plate_profile(height_mm: float, slope_deg: float, length_mm: float = 80.0) -> Profile:
+    """A straight plate h(u) = height + tan(slope) (u - length/2): flat, rising or falling."""
+    k = math.tan(math.radians(slope_deg))
+
+    def height(u):
+        return height_mm + k * (np.asarray(u) - length_mm / 2.0)
+
+    u = np.array([0.0, length_mm])
+    return Profile(f"Plate {slope_deg:g} deg", length_mm, 60.0, height, u, height(u))
+
+
+def profile_workpiece(workpiece_id: str, prof: Profile, placement: Placement = Placement()) -> Workpiece:
+    """A part made by extruding a height profile, centred at the placement."""
     local = extrude_profile(prof.samples_u, prof.samples_h, prof.width_mm)
     # Centre the part's frame on its footprint so the placement is the centre, as for user meshes.
     centre = trans_matrix(-prof.length_mm / 2.0, 0.0)

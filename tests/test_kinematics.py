@@ -1,0 +1,88 @@
+"""FK/IK round trips over the workspace and both elbows, the Jacobian against finite differences, limit messages."""
+
+import math
+
+import numpy as np
+import pytest
+
+from sim.config import COBRA_S600
+from sim.kinematics import UnreachableError, fk, ik, ik_solutions, jacobian, limit_violation
+
+
+def random_joints(rng, n):
+    lims = COBRA_S600.joint_limits()
+    lo = np.array([l[0] for l in lims]) * 0.98
+    hi = np.array([l[1] for l in lims]) * 0.98
+    return lo + (hi - lo) * rng.random((n, 4))
+
+
+def test_fk_ik_round_trip_over_workspace():
+    rng = np.random.default_rng(1)
+    for q in random_joints(rng, 500):
+        if abs(q[1]) < 1.0:
+            continue  # arm stretched: both elbows coincide
+        pose = fk(q)
+        q_back = ik(pose, q_ref=q)
+        np.testing.assert_allclose(fk(q_back), pose, atol=1e-9)
+        np.testing.assert_allclose(q_back, q, atol=1e-7)
+
+
+def test_both_elbows_reach_the_same_pose():
+    pose = np.array([400.0, 100.0, 200.0, 15.0])
+    sols = ik_solutions(pose)
+    assert len(sols) == 2
+    assert sols[0][1] * sols[1][1] < 0  # one elbow each side
+    for q in sols:
+        np.testing.assert_allclose(fk(q)[:3], pose[:3], atol=1e-9)
+        assert math.isclose(((fk(q)[3] - pose[3]) + 180) % 360 - 180, 0.0, abs_tol=1e-9)
+
+
+def test_ik_picks_the_elbow_nearest_the_current_posture():
+    pose = np.array([400.0, 100.0, 200.0, 0.0])
+    right, left = ik_solutions(pose)
+    assert ik(pose, q_ref=right)[1] == pytest.approx(right[1])
+    assert ik(pose, q_ref=left)[1] == pytest.approx(left[1])
+
+
+def test_jacobian_matches_finite_differences():
+    rng = np.random.default_rng(2)
+    h = 1e-6
+    for q in random_joints(rng, 50):
+        J = jacobian(q)
+        num = np.zeros((4, 4))
+        for j in range(4):
+            dq = np.zeros(4)
+            # J is per radian for the revolute joints, per mm for J3
+            dq[j] = math.degrees(h) if j != 2 else h
+            d = (fk(q + dq) - fk(q - dq)) / (2 * h)
+            d[3] = math.radians(d[3])  # yaw row in radians
+            num[:, j] = d
+        np.testing.assert_allclose(J, num, atol=1e-5)
+
+
+def test_unreachable_beyond_the_links_says_by_how_much():
+    with pytest.raises(UnreachableError, match=r"10\.000 mm beyond the arm's reach of 600 mm"):
+        ik(np.array([610.0, 0.0, 100.0, 0.0]))
+
+
+def test_unreachable_inside_inner_radius():
+    with pytest.raises(UnreachableError, match="inside the arm's inner reach"):
+        ik(np.array([20.0, 0.0, 100.0, 0.0]))
+
+
+def test_quill_limit_is_named_with_the_excess():
+    # z too low: J3 would have to go 5 mm past its 210 mm stroke.
+    z = COBRA_S600.flange_top_z_mm - COBRA_S600.j3_stroke_mm - 5.0
+    with pytest.raises(UnreachableError, match=r"J3 = 215\.000 mm is 5\.000 mm above its limit 210 mm"):
+        ik(np.array([400.0, 0.0, z, 0.0]))
+
+
+def test_j1_limit_is_named():
+    # Straight behind the robot: J1 would need +-180 deg with either elbow.
+    with pytest.raises(UnreachableError, match="J1"):
+        ik(np.array([-400.0, 0.0, 100.0, 0.0]))
+
+
+def test_limit_violation_none_inside():
+    assert limit_violation(np.array([0.0, 0.0, 100.0, 0.0])) is None
+    assert "J2" in limit_violation(np.array([0.0, 151.0, 100.0, 0.0]))
