@@ -8,7 +8,7 @@ import sys
 from pathlib import Path
 
 from sim.config import ConfigError, PathConfig, ToolConfig, TeachConfig
-from sim.metrics import PAPER_RESULT
+from sim.metrics import PAPER_RESULT, tracking_metrics
 
 _T, _P = ToolConfig(), PathConfig()
 
@@ -110,6 +110,12 @@ def summary_table(doc: dict) -> str:
         ("rms of e [mm]", f"{m['rms_mm']:.4f}", "-"),
         ("max |e| [mm]", f"{m['max_abs_mm']:.4f}", "-"),
     ]
+    follow = [k for k in doc["knots"] if k["mode"] != "approach"]
+    if follow and len(follow) < len(doc["knots"]):
+        f = tracking_metrics([k["truth_z_mm"] for k in follow], [k["surface_z_mm"] for k in follow],
+                             [k["s_mm"] for k in follow])
+        rows.append(("without the approach knot", f"{f['n']} / {f['mse_mm2']:.2f} / {f['std_mm']:.2f}",
+                     "knots / mm^2 / mm, counted like the paper's 35"))
     lines = [f"{'':30s} {'Contour Teach':>14s}   paper (Adept SCARA)"]
     lines += [f"{a:30s} {b:>14s}   {c}" for a, b, c in rows]
     lines.append(f"simulated {doc['sim_time_s']:.2f} s in {doc['physics_steps']} physics steps")
