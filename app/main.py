@@ -49,11 +49,11 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         app.state.settings = cfg
         app.state.workpieces = _catalogue()
         app.state.defaults = _as_dict(TeachConfig.from_dict({}))
-        viewer = Viewer(port=cfg.viser_port, workpieces=app.state.workpieces)
+        viewer = Viewer(port=cfg.viser_port)
         app.state.viewer = viewer
         app.state.sessions = SessionManager(
             max_sessions=cfg.max_sessions,
-            workpieces=app.state.workpieces,
+            workpiece_ids=list(app.state.workpieces),
             frame_sink=viewer.push_frame,
             frame_hz=cfg.viewer_hz,
             on_start=viewer.show,

@@ -12,6 +12,7 @@ from typing import Any, Callable
 from app.geometry import line_of, true_contour_mm
 from sim.config import ConfigError, TeachConfig
 from sim.teach import TeachFault, TeachSession
+from sim.workpieces import make_builtin
 
 log = logging.getLogger(__name__)
 
@@ -74,7 +75,7 @@ class ManagedSession:
         self.id = session_id
         self.params = params  # the request as given (unset fields left to the engine's defaults)
         self.config = config
-        self.workpiece = workpiece  # the catalogue's copy, for the true contour (the engine builds its own)
+        self.workpiece = workpiece  # same part and placement as the engine's own copy
         self.speed = speed
         self.created_at = time.time()
         self.state = "created"
@@ -287,13 +288,13 @@ class SessionManager:
     def __init__(
         self,
         max_sessions: int,
-        workpieces: dict[str, Any],
+        workpiece_ids: list[str],
         frame_sink: Callable[[ManagedSession, TeachSession, bool], None] | None = None,
         frame_hz: float = 30.0,
         on_start: Callable[[ManagedSession], None] | None = None,
     ):
         self.max_sessions = max_sessions
-        self.workpieces = workpieces
+        self.workpiece_ids = list(workpiece_ids)
         self._frame_sink = frame_sink
         self._frame_period_s = 1.0 / frame_hz
         self._on_start = on_start
@@ -303,11 +304,13 @@ class SessionManager:
     def create(self, params: dict[str, Any], speed: float) -> ManagedSession:
         """Validate through the engine (ConfigError propagates) and register a created session."""
         config = TeachConfig.from_dict(params)
-        if config.workpiece_id not in self.workpieces:
+        if config.workpiece_id not in self.workpiece_ids:
             # TeachConfig leaves the catalogue to sim.workpieces; say it here as the engine would.
             raise ConfigError(
-                "workpiece_id", f"unknown workpiece {config.workpiece_id!r}; built-ins: {sorted(self.workpieces)}"
+                "workpiece_id", f"unknown workpiece {config.workpiece_id!r}; built-ins: {self.workpiece_ids}"
             )
+        # Placed as the engine will place it, for the viewer and the true contour before the run starts.
+        workpiece = make_builtin(config.workpiece_id, config.placement)
         with self._lock:
             live = sum(1 for s in self._sessions.values() if s.state in LIVE_STATES)
             if live >= self.max_sessions:
@@ -316,7 +319,7 @@ class SessionManager:
                     f"({live} are); stop or delete one first"
                 )
             session = ManagedSession(
-                uuid.uuid4().hex, params, config, self.workpieces[config.workpiece_id], speed,
+                uuid.uuid4().hex, params, config, workpiece, speed,
                 self._frame_sink, self._frame_period_s
             )
             self._sessions[session.id] = session

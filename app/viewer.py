@@ -184,11 +184,10 @@ class Viewer:
     position/wxyz/points/colours change, batched in `server.atomic()`.
     """
 
-    def __init__(self, port: int = 0, workpieces: dict[str, Any] | None = None):
+    def __init__(self, port: int = 0):
         # Loopback only: viser has no auth and no origin check; the app proxies it same-origin.
         self.server = viser.ViserServer(host="127.0.0.1", port=port, verbose=False)
         self.port = self.server.get_port()
-        self.workpieces = workpieces or {}
         self._lock = threading.RLock()
         self._shown_id: str | None = None
         self._signature: tuple | None = None
@@ -242,16 +241,18 @@ class Viewer:
         self._tcp_site = sid if sid >= 0 else None
         self._signature = signature
 
-    def _show_workpiece(self, workpiece_id: str) -> None:
-        wp = self.workpieces.get(workpiece_id)
-        if wp is not None and workpiece_id not in self._workpiece_nodes:
-            mesh = wp.mesh
-            self._workpiece_nodes[workpiece_id] = self.server.scene.add_mesh_simple(
-                f"/workpiece/{workpiece_id}", np.asarray(mesh.vertices, np.float32) * MM,
+    def _show_workpiece(self, workpiece: Any) -> None:
+        # One node per part and placement, created the first time and toggled visible afterwards.
+        p = workpiece.placement
+        key = f"{workpiece.id}_{p.x_mm:g}_{p.y_mm:g}_{p.yaw_deg:g}".replace(".", "p").replace("-", "m")
+        if key not in self._workpiece_nodes:
+            mesh = workpiece.mesh
+            self._workpiece_nodes[key] = self.server.scene.add_mesh_simple(
+                f"/workpiece/{key}", np.asarray(mesh.vertices, np.float32) * MM,
                 np.asarray(mesh.faces, np.uint32), color=_WORKPIECE_COLOR,
             )
-        for wid, node in self._workpiece_nodes.items():
-            node.visible = wid == workpiece_id
+        for k, node in self._workpiece_nodes.items():
+            node.visible = k == key
 
     # --- called by the session manager ---------------------------------------------------------
 
@@ -265,13 +266,12 @@ class Viewer:
             self._shown_id = managed.id
             self._knot_count = -1
             cfg = managed.config
+            wp = managed.workpiece
             with self.server.atomic():
-                self._show_workpiece(cfg.workpiece_id)
-                wp = self.workpieces.get(cfg.workpiece_id)
-                if wp is not None:
-                    start, yaw = line_of(managed.engine, cfg, wp)
-                    pts = true_contour_mm(wp, start, yaw, cfg.path.length_mm)[:, 1:] * MM
-                    self.true_contour.points = _segments(pts)
+                self._show_workpiece(wp)
+                start, yaw = line_of(managed.engine, cfg, wp)
+                pts = true_contour_mm(wp, start, yaw, cfg.path.length_mm)[:, 1:] * MM
+                self.true_contour.points = _segments(pts)
                 self._set_knots(managed.knots)
             self.server.flush()
         engine = managed.engine

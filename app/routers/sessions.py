@@ -35,6 +35,16 @@ class PathIn(BaseModel):
     yaw_deg: float | None = Field(None, ge=-360, le=360, description="direction of travel [deg]")
     length_mm: float | None = Field(None, gt=0, le=2000, description="contour length to teach [mm]")
     margin_mm: float | None = Field(None, ge=0, le=100, description="safety margin at both ends [mm]")
+    step_mm: float | None = Field(None, gt=0, le=100, description="step length; empty = SDD [mm]")
+    approach_height_mm: float | None = Field(None, gt=0, le=1000, description="TCP height where the approach starts [mm]")
+    max_steps: int | None = Field(None, ge=1, le=100_000, description="moves before the session gives up")
+
+
+class PlacementIn(BaseModel):
+    model_config = _STRICT
+    x_mm: float | None = Field(None, ge=-2000, le=2000, description="part centre x on the table [mm]")
+    y_mm: float | None = Field(None, ge=-2000, le=2000, description="part centre y on the table [mm]")
+    yaw_deg: float | None = Field(None, ge=-360, le=360, description="part rotation about Z [deg]")
 
 
 class SessionIn(BaseModel):
@@ -42,6 +52,7 @@ class SessionIn(BaseModel):
 
     model_config = _STRICT
     workpiece_id: str | None = Field(None, min_length=1, max_length=64)
+    placement: PlacementIn | None = None
     tool: ToolIn | None = None
     path: PathIn | None = None
     algorithm: Literal["dual_sensor"] | None = None
