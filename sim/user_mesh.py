@@ -443,7 +443,8 @@ class VerticalRays:
     slipping between them. Build once per mesh and reuse for many queries.
     """
 
-    _MAX_PAIRS = 20_000_000  # (triangle, cell) entries; bounds memory for meshes of huge triangles
+    _BIG_CELLS = 16  # a triangle touching more grid cells than this is tested against every ray
+    _CHUNK = 2_000_000  # (ray, triangle) candidate pairs per vectorised batch
 
     def __init__(self, mesh: trimesh.Trimesh):
         tri = np.asarray(mesh.triangles, dtype=np.float64)
@@ -474,22 +475,22 @@ class VerticalRays:
         # cells about one typical triangle wide: most triangles then land in 1-4 cells
         typical = float(np.median((hi - lo).max(axis=1)))
         cell = max(math.sqrt(span[0] * span[1] / n), float(span.max()) / n, typical, 1e-9)
-        while True:
-            g = np.floor(span / cell).astype(np.int64) + 1
-            i0 = np.clip(np.floor((lo - self._lo0) / cell).astype(np.int64), 0, g - 1)
-            i1 = np.clip(np.floor((hi - self._lo0) / cell).astype(np.int64), 0, g - 1)
-            w = i1 - i0 + 1
-            counts = w[:, 0] * w[:, 1]
-            total = int(counts.sum())
-            if total <= max(self._MAX_PAIRS, 4 * n) or (g == 1).all():
-                break
-            cell *= 2.0  # coarser grid: fewer copies of the big triangles
+        g = np.floor(span / cell).astype(np.int64) + 1
+        i0 = np.clip(np.floor((lo - self._lo0) / cell).astype(np.int64), 0, g - 1)
+        i1 = np.clip(np.floor((hi - self._lo0) / cell).astype(np.int64), 0, g - 1)
+        w = i1 - i0 + 1
+        counts = w[:, 0] * w[:, 1]
+        # Big triangles (a fan base, a long sliver) would be copied into thousands of cells: keep
+        # them in one list tested against every ray instead, so memory stays ~O(faces).
+        big = counts > self._BIG_CELLS
+        self._big = np.flatnonzero(big)
+        counts[big] = 0
+        total = int(counts.sum())
         tri_idx = np.repeat(np.arange(n), counts)
         k = np.arange(total) - np.repeat(np.cumsum(counts) - counts, counts)
         wx = w[tri_idx, 0]
-        cx = i0[tri_idx, 0] + k % wx
-        cy = i0[tri_idx, 1] + k // wx
-        cid = cx * g[1] + cy
+        cid = (i0[tri_idx, 0] + k % wx) * g[1] + (i0[tri_idx, 1] + k // wx)
+        del k, wx
         order = np.argsort(cid)
         self._cells = tri_idx[order]
         self._start = np.searchsorted(cid[order], np.arange(g[0] * g[1] + 1))
@@ -523,32 +524,40 @@ class VerticalRays:
         cid = ij[:, 0] * self._g[1] + ij[:, 1]
         s = self._start[cid]
         counts = self._start[cid + 1] - s
-        # chunk queries so the candidate arrays stay a few million entries
+        # batches of whole rays so the candidate arrays stay a few million entries
         csum = np.cumsum(counts)
-        chunk = 2_000_000
         edges = [0]
-        if csum[-1] > chunk:
-            edges += np.unique(np.searchsorted(csum, np.arange(chunk, csum[-1], chunk), side="right")).tolist()
+        if csum[-1] > self._CHUNK:
+            edges += np.unique(np.searchsorted(csum, np.arange(self._CHUNK, csum[-1], self._CHUNK), side="right")).tolist()
         edges.append(len(q))
-        for a, b_ in zip(edges[:-1], edges[1:]):
-            c = counts[a:b_]
+        for a, b in zip(edges[:-1], edges[1:]):
+            c = counts[a:b]
             m = int(c.sum())
-            if b_ <= a or m == 0:
+            if b <= a or m == 0:
                 continue
-            pt = np.repeat(np.arange(a, b_), c)
+            pt = np.repeat(np.arange(a, b), c)
             kk = np.arange(m) - np.repeat(np.cumsum(c) - c, c)
-            t = self._cells[np.repeat(s[a:b_], c) + kk]
-            px = xy[q[pt], 0] - self._ax[t]
-            py = xy[q[pt], 1] - self._ay[t]
-            wb = (px * self._vy[t] - self._vx[t] * py) * self._inv[t]
-            wc = (self._ux[t] * py - px * self._uy[t]) * self._inv[t]
-            eps = 1e-9  # barycentric slack: edges and corners count as inside
-            hit = (wb >= -eps) & (wc >= -eps) & (wb + wc <= 1.0 + eps)
-            zt = self._z[t[hit]]
-            wb, wc = wb[hit], wc[hit]
-            zh = (1.0 - wb - wc) * zt[:, 0] + wb * zt[:, 1] + wc * zt[:, 2]
-            np.fmax.at(out, q[pt[hit]], zh)
+            self._hit(xy, q[pt], self._cells[np.repeat(s[a:b], c) + kk], out)
+        nb = len(self._big)
+        if nb:
+            step = max(1, self._CHUNK // nb)
+            for a in range(0, len(q), step):
+                qq = q[a : a + step]
+                self._hit(xy, np.repeat(qq, nb), np.tile(self._big, len(qq)), out)
         return out
+
+    def _hit(self, xy: np.ndarray, p: np.ndarray, t: np.ndarray, out: np.ndarray) -> None:
+        """Test ray p[i] against triangle t[i]; raise out[p] to the highest hit."""
+        px = xy[p, 0] - self._ax[t]
+        py = xy[p, 1] - self._ay[t]
+        wb = (px * self._vy[t] - self._vx[t] * py) * self._inv[t]
+        wc = (self._ux[t] * py - px * self._uy[t]) * self._inv[t]
+        eps = 1e-9  # barycentric slack: edges and corners count as inside
+        hit = (wb >= -eps) & (wc >= -eps) & (wb + wc <= 1.0 + eps)
+        zt = self._z[t[hit]]
+        wb, wc = wb[hit], wc[hit]
+        zh = (1.0 - wb - wc) * zt[:, 0] + wb * zt[:, 1] + wc * zt[:, 2]
+        np.fmax.at(out, p[hit], zh)
 
 
 def ray_heights_mm(mesh: trimesh.Trimesh, xy_mm: np.ndarray, *, nudge_mm: float = 1e-6) -> np.ndarray:

@@ -507,3 +507,17 @@ def test_semicircle_rays_match_the_exact_height():
     for y in (-30.0, 0.0, 12.5):
         got = rays.heights_mm(np.c_[x, np.full_like(x, y)])
         np.testing.assert_allclose(got, np.sqrt(r**2 - x**2), atol=0.01)
+
+
+def test_big_triangles_next_to_fine_ones_are_still_hit():
+    # a fine sphere on a coarse box: the box's 12 triangles are far bigger than the typical cell,
+    # so they take the "test against every ray" path
+    sphere = trimesh.creation.icosphere(subdivisions=5, radius=5.0)
+    sphere.apply_translation([0, 0, 40.0])
+    part = trimesh.util.concatenate([box(60, 40, 30), sphere])
+    rays = VerticalRays(part)
+    assert len(rays._big) > 0
+    xy = np.array([[-25.0, -15.0], [20.0, 10.0], [29.9, -19.9], [0.0, 0.0], [0.0, 4.0]])
+    got = rays.heights_mm(xy)
+    np.testing.assert_allclose(got[:3], 15.0, atol=1e-6)
+    np.testing.assert_allclose(got[3:], 40.0 + np.sqrt(25.0 - xy[3:, 1] ** 2), atol=0.01)
