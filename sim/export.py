@@ -74,7 +74,7 @@ def to_vplus(doc: dict[str, Any], program: str = "contour", speed_pct: float = 2
         f".PROGRAM {name}()",
         f"    ; taught by Contour Teach: {n} knots, SDD {float(tool.get('sdd_mm', math.nan)):.2f} mm, "
         f"workpiece {doc.get('workpiece', {}).get('id', '?')}",
-        "    ; TRANS(x, y, z, yaw, pitch, roll) in mm and degrees, robot base frame",
+        "    ; locations: x, y, z, yaw, pitch, roll in mm and degrees, robot base frame",
         f"    SPEED {speed_pct:g} ALWAYS",
     ]
     for idx, k in enumerate(knots, start=1):

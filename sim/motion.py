@@ -16,9 +16,9 @@ import numpy as np
 from sim.config import COBRA_S600, PhysicsConfig, RobotConfig
 from sim.robot import joints_from_qpos, qpos_from_joints
 
-# Peak velocity and acceleration of s(t) = 10t^3 - 15t^4 + 6t^5 on [0, 1], per unit move and unit time.
-QUINTIC_PEAK_VEL = 1.875
-QUINTIC_PEAK_ACC = 5.7735
+# Peak velocity and acceleration of the normalised profiles on [0, 1], per unit move and unit time:
+# quintic s = 10t^3 - 15t^4 + 6t^5 (smooth), cubic s = 3t^2 - 2t^3 (V+-style joint segments).
+PROFILE_PEAKS = {"quintic": (1.875, 5.7735), "cubic": (1.5, 6.0)}
 MIN_MOVE_S = 0.01
 
 FrameCallback = Callable[[float], None]
@@ -34,13 +34,30 @@ def quintic(tau: np.ndarray) -> np.ndarray:
     return t * t * t * (10.0 + t * (-15.0 + 6.0 * t))
 
 
-def move_duration_s(dq_si: np.ndarray, robot: RobotConfig = COBRA_S600) -> float:
-    """Shortest quintic duration for a joint move dq (rad, m) that respects every joint's limits."""
-    vmax = np.array([math.radians(robot.speed_limits[0]), math.radians(robot.speed_limits[1]),
+def cubic(tau: np.ndarray) -> np.ndarray:
+    """Normalised cubic position profile on tau in [0, 1] (zero velocity at both ends)."""
+    t = np.clip(tau, 0.0, 1.0)
+    return t * t * (3.0 - 2.0 * t)
+
+
+PROFILES = {"quintic": quintic, "cubic": cubic}
+
+
+def speed_limits_si(robot: RobotConfig = COBRA_S600) -> np.ndarray:
+    """Joint speed limits in rad/s and m/s."""
+    return np.array([math.radians(robot.speed_limits[0]), math.radians(robot.speed_limits[1]),
                      robot.speed_limits[2] / 1000.0, math.radians(robot.speed_limits[3])])
-    amax = vmax / robot.accel_time_s
+
+
+def move_duration_s(dq_si: np.ndarray, robot: RobotConfig = COBRA_S600, profile: str = "quintic",
+                    speed_frac: float = 1.0) -> float:
+    """Shortest duration of a joint move dq (rad, m) whose profile respects every joint's limits
+    (scaled by speed_frac, like V+'s SPEED)."""
+    peak_v, peak_a = PROFILE_PEAKS[profile]
+    vmax = speed_limits_si(robot) * speed_frac
+    amax = speed_limits_si(robot) / robot.accel_time_s * speed_frac * speed_frac
     d = np.abs(dq_si)
-    t = np.maximum(QUINTIC_PEAK_VEL * d / vmax, np.sqrt(QUINTIC_PEAK_ACC * d / amax))
+    t = np.maximum(peak_v * d / vmax, np.sqrt(peak_a * d / amax))
     return max(MIN_MOVE_S, float(np.max(t)))
 
 
@@ -59,17 +76,24 @@ class ArmDriver:
         """Measured joints [j1_deg, j2_deg, j3_mm, j4_deg] (the controller's HERE)."""
         return joints_from_qpos(self.data.qpos[:4])
 
-    def move_joints(self, q_target: np.ndarray, on_frame: FrameCallback | None = None) -> float:
-        """Quintic move to q_target [deg, deg, mm, deg] from the current reference, then settle.
+    def move_joints(self, q_target: np.ndarray, on_frame: FrameCallback | None = None,
+                    profile: str = "quintic", speed_frac: float = 1.0) -> float:
+        """Joint-space move to q_target [deg, deg, mm, deg] from the current reference, then settle.
 
         Returns the simulated seconds the move took."""
         start_ref = self.data.ctrl[:4].copy()
         goal = qpos_from_joints(q_target)
-        duration = move_duration_s(goal - start_ref, self.robot)
+        duration = move_duration_s(goal - start_ref, self.robot, profile, speed_frac)
         n = int(math.ceil(duration / self.dt))
         tau = np.arange(1, n + 1) * (self.dt / duration)
         # The whole reference is computed at once: the stepping loop only copies a row per step.
-        ref = start_ref + np.outer(quintic(tau), goal - start_ref)
+        ref = start_ref + np.outer(PROFILES[profile](tau), goal - start_ref)
+        return self.track(ref, on_frame)
+
+    def track(self, ref: np.ndarray, on_frame: FrameCallback | None = None) -> float:
+        """Follow a joint reference (one row per physics step, rad and m), then settle on its last row."""
+        goal = ref[-1]
+        n = len(ref)
         t0 = self.data.time
         m, d = self.model, self.data
         ctrl = d.ctrl
