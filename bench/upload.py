@@ -128,6 +128,14 @@ def compile_comparison(data: bytes) -> dict:
             t0 = time.perf_counter()
             _inline_scene(placed, mh, contype)
             res[f"contype={contype} maxhullvert={mh}"] = time.perf_counter() - t0
+    # a sphere puts every vertex on the convex hull: the case where maxhullvert matters most
+    import trimesh
+
+    ball = trimesh.creation.icosphere(subdivisions=7, radius=50.0)
+    for mh in (None, 64):
+        t0 = time.perf_counter()
+        _inline_scene(ball, mh, 1)
+        res[f"icosphere {len(ball.faces) // 1000}k contype=1 maxhullvert={mh}"] = time.perf_counter() - t0
     return res
 
 
@@ -185,7 +193,7 @@ def main() -> None:
     print(f"  warnings: {out['warnings']}")
     print("compile of the mesh alone (inline MjSpec):")
     for k, s in compile_comparison(data).items():
-        print(f"  {k:<32s} {s:6.3f} s")
+        print(f"  {k:<44s} {s:6.3f} s")
     print(trimesh_ray_speed(data))
 
 
