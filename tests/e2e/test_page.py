@@ -1,0 +1,137 @@
+"""The page in headless Chromium against a real uvicorn: teach the semicircle at speed 0, see the results and the 3D view."""
+
+from __future__ import annotations
+
+import io
+import os
+import socket
+import threading
+import time
+
+import httpx
+import numpy as np
+import pytest
+import uvicorn
+
+from app.main import create_app
+from app.settings import Settings
+from app.viewer_proxy import WS_MAX_SIZE
+
+pytestmark = pytest.mark.browser
+
+CHROMIUM = os.environ.get("CONTOUR_TEACH_CHROMIUM", "/usr/bin/chromium")
+CHROMIUM_ARGS = ["--no-sandbox", "--use-gl=swiftshader", "--enable-unsafe-swiftshader",
+                 "--disable-background-networking", "--disable-component-update", "--disable-sync",
+                 "--no-first-run"]
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.fixture(scope="module")
+def base_url(tmp_path_factory):
+    port = _free_port()
+    settings = Settings(data_dir=tmp_path_factory.mktemp("data"), port=port)
+    config = uvicorn.Config(create_app(settings), host="127.0.0.1", port=port, ws_max_size=WS_MAX_SIZE,
+                            log_level="warning")
+    server = uvicorn.Server(config)
+    thread = threading.Thread(target=server.run, daemon=True)
+    thread.start()
+    url = f"http://127.0.0.1:{port}"
+    deadline = time.monotonic() + 20
+    while time.monotonic() < deadline:
+        try:
+            if httpx.get(f"{url}/api/health", timeout=1).status_code == 200:
+                break
+        except httpx.HTTPError:
+            time.sleep(0.1)
+    else:
+        raise RuntimeError("uvicorn did not come up")
+    yield url
+    server.should_exit = True
+    thread.join(10)
+
+
+@pytest.fixture(scope="module")
+def browser():
+    if not os.path.exists(CHROMIUM):
+        pytest.skip(f"no Chromium at {CHROMIUM} (scripts/ensure-chromium installs it)")
+    from playwright.sync_api import sync_playwright
+
+    with sync_playwright() as p:
+        b = p.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS, headless=True)
+        yield b
+        b.close()
+
+
+def _image_stats(png: bytes) -> tuple[float, int]:
+    from PIL import Image
+
+    img = np.asarray(Image.open(io.BytesIO(png)).convert("RGB")).reshape(-1, 3)
+    return float(img.std(axis=0).mean()), len(np.unique(img, axis=0))
+
+
+def test_teach_semicircle_in_the_page(base_url, browser):
+    page = browser.new_page(viewport={"width": 1400, "height": 1000})
+    problems: list[str] = []
+    page.on("pageerror", lambda e: problems.append(f"page error: {e}"))
+    page.on("response", lambda r: problems.append(f"{r.status} {r.url}") if r.status >= 400 else None)
+    page.goto(base_url + "/")
+    page.wait_for_selector("body[data-ready='1']")
+    assert page.input_value("#sdd_mm") == "2.21"  # the paper's parameters prefilled
+    page.select_option("#workpiece_id", "semicircle")
+    page.fill("#speed", "0")
+    page.click("#btn-start")
+    page.wait_for_selector("#state[data-state='done']", timeout=60_000)
+    page.wait_for_selector("#results:not([hidden])")
+    page.wait_for_function("document.querySelector('#metric-mse').textContent !== '—'")
+
+    sessions = httpx.get(f"{base_url}/api/sessions").json()
+    assert len(sessions) == 1
+    detail = httpx.get(f"{base_url}/api/sessions/{sessions[0]['id']}").json()
+    assert detail["state"] == "done" and detail["workpiece_id"] == "semicircle"
+    n = len(detail["knots"])
+    assert n > 10
+    assert page.inner_text("#knot-count") == str(n)
+    assert page.inner_text("#metric-n") == str(detail["metrics"]["n"])
+    assert page.inner_text("#metric-mse") == f"{detail['metrics']['mse_mm2']:.2f}"
+    assert page.inner_text("#metric-std") == f"{detail['metrics']['std_mm']:.2f}"
+    assert page.eval_on_selector("#progress", "p => p.value") == 1
+    # Both plots drew (uPlot renders into a canvas per chart).
+    assert page.locator("#plot-contour canvas").count() == 1
+    assert page.locator("#plot-error canvas").count() == 1
+    # The sessions list shows it.
+    assert page.locator(f"#session-list tr[data-id='{detail['id']}']").count() == 1
+
+    # The viewer: the iframe's canvas drew a scene, not a blank image. Only the middle of the view
+    # is measured: viser's own overlays (notices, panel) sit at the edges and have colour of their
+    # own. Measured: viser with no scene (dead websocket) gives std ~6 and ~30 colours there; the
+    # table, part and arm give std ~30 and thousands of colours.
+    frame = page.frame_locator("#viewer-frame")
+    frame.locator("canvas").first.wait_for(timeout=30_000)
+    box = page.locator("#viewer-frame").bounding_box()
+    clip = {"x": box["x"] + 0.2 * box["width"], "y": box["y"] + 0.35 * box["height"],
+            "width": 0.6 * box["width"], "height": 0.6 * box["height"]}
+    stats = (0.0, 0)
+    deadline = time.monotonic() + 30
+    while time.monotonic() < deadline:
+        stats = _image_stats(page.screenshot(clip=clip))
+        if stats[0] > 12.0 and stats[1] > 300:
+            break
+        time.sleep(0.5)
+    assert stats[0] > 12.0 and stats[1] > 300, f"viewer looks blank: pixel std {stats[0]:.1f}, {stats[1]} colours"
+    assert not problems, problems
+
+
+def test_api_errors_appear_in_words(base_url, browser):
+    page = browser.new_page()
+    page.goto(base_url + "/")
+    page.wait_for_selector("body[data-ready='1']")
+    page.fill("#sdd_mm", "9")
+    page.click("#btn-start")
+    page.wait_for_selector("#error:not([hidden])")
+    text = page.inner_text("#error")
+    assert "tool.sdd_mm" in text and "allowed range 1 to 5" in text
