@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
 from pathlib import Path
@@ -33,7 +34,8 @@ def add_teach_parser(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--start-y-mm", type=float, default=None, help="contour start y [mm] (default: the part's)")
     p.add_argument("--yaw-deg", type=float, default=None,
                    help="direction of travel in the X-Y plane [deg] (default: along the part)")
-    p.add_argument("--length-mm", type=float, default=_P.length_mm, help="contour length [mm] (default 80)")
+    p.add_argument("--length-mm", type=float, default=None,
+                   help="contour length [mm] (default: the part's, 80 for the built-ins)")
     p.add_argument("--margin-mm", type=float, default=_P.margin_mm, help="safety margin at both ends [mm] (default 0.5)")
     p.add_argument("--step-mm", type=float, default=None, help="step length [mm] (default: SDD)")
     p.add_argument("--approach-height-mm", type=float, default=None,
@@ -58,7 +60,7 @@ def config_from_args(args: argparse.Namespace) -> TeachConfig:
         "workpiece_id": args.workpiece,
         "placement": {"x_mm": args.part_x_mm, "y_mm": args.part_y_mm, "yaw_deg": args.part_yaw_deg},
         "tool": {"sdd_mm": args.sdd_mm, "dx_mm": args.dx_mm, "sr_mm": args.sr_mm, "preset": args.preset},
-        "path": {"start_mm": start, "yaw_deg": args.yaw_deg, "length_mm": args.length_mm,
+        "path": {"start_mm": start, "yaw_deg": args.yaw_deg, "length_mm": args.length_mm or _P.length_mm,
                  "margin_mm": args.margin_mm, "step_mm": args.step_mm,
                  "approach_height_mm": args.approach_height_mm, "max_steps": args.max_steps},
         "algorithm": args.algorithm, "seed": args.seed,
@@ -132,6 +134,9 @@ def run_teach(args: argparse.Namespace) -> int:
     try:
         config = config_from_args(args)
         workpiece = load_workpiece(args, config)
+        if args.length_mm is None and workpiece.length_mm != config.path.length_mm:
+            config = config.with_changes(path=dataclasses.replace(config.path, length_mm=workpiece.length_mm))
+            config.validate()
     except (ConfigError, ValueError) as e:
         print(f"contour-teach teach: error: {e}", file=sys.stderr)
         return 2

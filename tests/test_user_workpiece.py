@@ -1,0 +1,70 @@
+"""Teaching on a user's mesh: ground truth by ray agrees with the exact semicircle, a groove is seen into."""
+
+import io
+
+import numpy as np
+import pytest
+
+from sim.config import Placement, TeachConfig
+from sim.teach import TeachSession
+from sim.user_mesh import MeshError, load_user_mesh
+from sim.user_workpiece import workpiece_from_mesh
+from sim.workpieces import extrude_profile, make_builtin
+
+GROOVE_DEPTH_MM = 10.0
+
+
+def upload(mesh, placement=Placement(), file_type="stl"):
+    buf = io.BytesIO()
+    mesh.export(buf, file_type=file_type)
+    loaded = load_user_mesh(buf.getvalue(), file_type)
+    return workpiece_from_mesh(loaded, placement, workpiece_id="user", name="user part")
+
+
+def groove_block():
+    """A block 60 x 40 x 30 mm with a 20 mm wide, 10 mm deep groove across the path."""
+    u = np.array([0.0, 20.0, 20.0, 40.0, 40.0, 60.0])
+    h = np.array([30.0, 30.0, 30.0 - GROOVE_DEPTH_MM, 30.0 - GROOVE_DEPTH_MM, 30.0, 30.0])
+    return extrude_profile(u, h, 40.0)
+
+
+def test_ray_truth_matches_the_exact_semicircle():
+    builtin = make_builtin("semicircle")
+    user = upload(builtin.mesh.copy(), Placement(x_mm=400.0, y_mm=0.0, yaw_deg=0.0))
+    x = np.linspace(360.5, 439.5, 400)
+    y = np.zeros_like(x)
+    np.testing.assert_allclose(user.height_mm(x, y), builtin.height_mm(x, y), atol=0.01)
+    # off the part the sensors see the table
+    assert user.height_mm(300.0, 0.0) == 0.0
+
+
+def test_teaching_a_user_semicircle_equals_the_builtin():
+    user = upload(make_builtin("semicircle").mesh.copy())
+    doc_user = TeachSession(TeachConfig(), workpiece=user).run()
+    doc_builtin = TeachSession(TeachConfig()).run()
+    assert doc_user["fault"] is None
+    assert len(doc_user["knots"]) == len(doc_builtin["knots"])
+    assert doc_user["metrics"]["mse_mm2"] == pytest.approx(doc_builtin["metrics"]["mse_mm2"], abs=0.05)
+
+
+def test_concave_groove_depth_within_the_methods_error():
+    part = upload(groove_block())
+    cfg = TeachConfig.from_dict({"path": {"length_mm": part.length_mm}})
+    doc = TeachSession(cfg, workpiece=part).run()
+    assert doc["fault"] is None
+    knots = doc["knots"]
+    truth = np.array([k["truth_z_mm"] for k in knots])
+    traced = np.array([k["surface_z_mm"] for k in knots])
+    # the rays see into the groove: the truth reports its full depth
+    assert truth.max() - truth.min() == pytest.approx(GROOVE_DEPTH_MM, abs=1e-6)
+    # the method, stepping SDD at a time, reports the depth to within one step
+    sdd = cfg.tool.sdd_mm
+    assert abs((traced.max() - traced.min()) - GROOVE_DEPTH_MM) <= sdd
+    # and the bottom it traced is the groove's bottom to within one step
+    assert abs(traced.min() - truth.min()) <= sdd
+
+
+def test_out_of_reach_placement_is_refused():
+    with pytest.raises(MeshError) as e:
+        upload(groove_block(), Placement(x_mm=590.0, y_mm=0.0))
+    assert e.value.status == 422 and "reach" in e.value.message
