@@ -11,6 +11,7 @@ from typing import Any, Callable
 
 from app.geometry import line_of, true_contour_mm
 from sim.config import ConfigError, TeachConfig
+from sim.metrics import tracking_metrics
 from sim.teach import TeachFault, TeachSession
 from sim.workpieces import make_builtin
 
@@ -86,6 +87,7 @@ class ManagedSession:
         self.s2 = False
         self.knots: list[dict] = []  # replaced, never mutated, so readers in other threads see a whole list
         self.metrics: dict | None = None
+        self.metrics_follow: dict | None = None  # without the approach knot: counted like the paper's 35
         self.document: dict | None = None
         self.engine: TeachSession | None = None
         # Append-only log read by the SSE stream by index (list.append is atomic under the GIL).
@@ -97,7 +99,7 @@ class ManagedSession:
         self._thread: threading.Thread | None = None
         self._frame_sink = frame_sink
         self._frame_period_s = frame_period_s
-        self._last_frame_wall = 0.0
+        self._next_frame_wall = 0.0
         self._wall0 = 0.0
         self._sim0 = 0.0
         self._log("state", state="created")
@@ -133,6 +135,7 @@ class ManagedSession:
         return {
             **self.summary(),
             "params": self.params,
+            "metrics_follow": self.metrics_follow,
             "knots": self.knots,
             "true_contour_mm": self.true_contour(),
         }
@@ -214,6 +217,10 @@ class ManagedSession:
                 self.document = engine.document()
                 self.metrics = json_safe(self.document.get("metrics"))
                 self.knots = list(self.document.get("knots", self.knots))
+                follow = [k for k in self.knots if k.get("mode") != "approach"]
+                self.metrics_follow = json_safe(tracking_metrics(
+                    [k["truth_z_mm"] for k in follow], [k["surface_z_mm"] for k in follow], [k["s_mm"] for k in follow]
+                ))
                 self.progress = 1.0
                 self._finish("done")
         except TeachFault as exc:
@@ -270,9 +277,12 @@ class ManagedSession:
         if self._frame_sink is None:
             return
         now = time.perf_counter()
-        if not force and now - self._last_frame_wall < self._frame_period_s:
+        if not force and now < self._next_frame_wall:
             return
-        self._last_frame_wall = now
+        # A schedule, not "period since the last push": on_frame ticks every ~10 ms, and waiting a
+        # full period from the last push would round 33 ms up to 40 ms (25 Hz instead of 30).
+        due = self._next_frame_wall + self._frame_period_s
+        self._next_frame_wall = due if due > now else now + self._frame_period_s
         try:
             self._frame_sink(self, engine, force)
         except Exception:  # the viewer is a window, never a reason to fail the run

@@ -21,6 +21,7 @@ from __future__ import annotations
 import logging
 import threading
 import time
+from collections import deque
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -191,12 +192,15 @@ class Viewer:
         self._lock = threading.RLock()
         self._shown_id: str | None = None
         self._signature: tuple | None = None
-        self._body_nodes: list[tuple[int, Any]] = []
+        self._body_nodes: list[tuple[int, Any]] = []  # moving bodies, posed every frame
+        self._static_nodes: list[Any] = []
+        self._beam_states: tuple | None = None
         self._tcp_site: int | None = None
         self._workpiece_nodes: dict[str, Any] = {}
         self._knot_count = -1
         self.frames = 0
         self.busy_s = 0.0  # wall time spent inside push_frame, for bench/viewer.py
+        self.frame_costs_s: deque[float] = deque(maxlen=20_000)
         self._build_static()
 
     # static scene: table, lights, beams, knots, trace, true contour, TCP frame
@@ -225,18 +229,29 @@ class Viewer:
         signature = model_signature(model)
         if signature == self._signature:
             return
-        for _, node in self._body_nodes:
+        for node in [n for _, n in self._body_nodes] + self._static_nodes:
             node.remove()
         self._body_nodes = []
+        self._static_nodes = []
         scene = self.server.scene
+        data = mujoco.MjData(model)
+        mujoco.mj_forward(model, data)
         for body in geom_meshes(model):
-            frame = scene.add_frame(f"/robot/{body.name}", show_axes=False)
+            # Bodies welded to the world (base, table) never move: posed here once, skipped per frame.
+            static = int(model.body_weldid[body.body_id]) == 0
+            frame = scene.add_frame(
+                f"/robot/{body.name}", show_axes=False,
+                position=tuple(data.xpos[body.body_id]), wxyz=tuple(data.xquat[body.body_id]),
+            )
             for part in body.parts:
                 scene.add_mesh_simple(
                     f"/robot/{body.name}/{part.name}", part.vertices, part.faces, color=part.rgb,
                     opacity=None if part.opacity >= 1 else part.opacity,
                 )
-            self._body_nodes.append((body.body_id, frame))
+            if not static:
+                self._body_nodes.append((body.body_id, frame))
+            else:
+                self._static_nodes.append(frame)
         sid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, TCP_SITE)
         self._tcp_site = sid if sid >= 0 else None
         self._signature = signature
@@ -297,7 +312,10 @@ class Viewer:
                     node.wxyz = xquat[body_id]
                 pts = np.array([[b[0], b[1]] for b in beams], dtype=np.float32) * MM
                 self.beams.points = pts
-                self.beams.colors = np.stack([np.tile(_BEAM_ON if b[2] else _BEAM_OFF, (2, 1)) for b in beams])
+                states = tuple(bool(b[2]) for b in beams)
+                if states != self._beam_states:  # colours only change when a switch does
+                    self._beam_states = states
+                    self.beams.colors = np.stack([np.tile(_BEAM_ON if on else _BEAM_OFF, (2, 1)) for on in states])
                 if self._tcp_site is not None:
                     self.tcp.position = engine.data.site_xpos[self._tcp_site]
                     quat = np.zeros(4)
@@ -305,8 +323,10 @@ class Viewer:
                     self.tcp.wxyz = quat
                 self._set_knots(managed.knots)
             self.server.flush()
+        cost = time.perf_counter() - t0
         self.frames += 1
-        self.busy_s += time.perf_counter() - t0
+        self.busy_s += cost
+        self.frame_costs_s.append(cost)
 
     def _set_knots(self, knots: list[dict]) -> None:
         if len(knots) == self._knot_count:

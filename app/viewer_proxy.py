@@ -83,5 +83,5 @@ async def viser_socket(ws: WebSocket) -> None:
         await upstream.close()
         try:
             await ws.close()
-        except RuntimeError:
+        except (RuntimeError, WebSocketDisconnect):
             pass  # already closed by the browser

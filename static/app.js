@@ -2,7 +2,6 @@
 "use strict";
 
 const $ = (id) => document.getElementById(id);
-const PAPER = { n: 35, mse_mm2: 13.7015, std_mm: 4.1247 };
 const LIVE = ["created", "running", "paused"];
 
 let workpieces = [];
@@ -182,6 +181,12 @@ function renderResults(d) {
   $("metric-std").textContent = fmt(m.std_mm);
   $("metric-max").textContent = fmt(m.max_abs_mm);
   $("metric-span").textContent = fmt(m.span_mm, 1);
+  const f = d.metrics_follow || {};
+  $("follow-n").textContent = f.n ?? "—";
+  $("follow-mse").textContent = fmt(f.mse_mm2);
+  $("follow-std").textContent = fmt(f.std_mm);
+  $("follow-max").textContent = fmt(f.max_abs_mm);
+  $("follow-span").textContent = fmt(f.span_mm, 1);
   drawPlots(d);
 }
 

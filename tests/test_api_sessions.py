@@ -89,6 +89,9 @@ def test_default_run_is_the_papers_order(client):
     # Paper: 35 points, mean of eps^2 13.7 mm^2 on the real robot; the simulation is the same order.
     assert 25 <= d["metrics"]["n"] <= 45
     assert 1.0 < d["metrics"]["mse_mm2"] < 60.0
+    # Counted like the paper (without the approach knot): one knot fewer, same definitions.
+    assert d["knots"][0]["mode"] == "approach"
+    assert d["metrics_follow"]["n"] == d["metrics"]["n"] - 1
 
 
 def test_pause_freezes_resume_continues_stop_ends(client):
