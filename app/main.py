@@ -13,9 +13,10 @@ from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 from fastapi.staticfiles import StaticFiles
 
-from app.routers import health, sessions, workpieces
+from app.routers import health, programs, sessions, workpieces
 from app.session_manager import SessionError, SessionManager
 from app.settings import Settings
+from app.store import Store
 from sim.config import ConfigError, TeachConfig
 from sim.workpieces import builtin_workpieces
 
@@ -47,6 +48,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         cfg = settings if settings is not None else Settings()
         cfg.data_dir.mkdir(parents=True, exist_ok=True)
         app.state.settings = cfg
+        app.state.store = Store.open(cfg.data_dir, cfg.database_url)
         app.state.workpieces = _catalogue()
         app.state.defaults = _as_dict(TeachConfig.from_dict({}))
         viewer = Viewer(port=cfg.viser_port)
@@ -63,6 +65,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         finally:
             app.state.sessions.shutdown()
             viewer.stop()
+            app.state.store.close()
 
     app = FastAPI(
         title="Contour Teach",
@@ -93,6 +96,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
 
     for router in (health.router, sessions.router, workpieces.router):
         app.include_router(router, prefix="/api")
+    app.include_router(programs.router, prefix="/api")
 
     from app.viewer_proxy import router as viewer_router
 

@@ -59,9 +59,11 @@ class CapReached(SessionError):
 
 
 class ManagedSession:
-    """One teaching run: the engine session lives in its own thread; readers see copies."""
+    """One run (teach, or playback of a program): the engine lives in its own thread; readers see copies.
 
-    kind = "teach"
+    `engine_factory(on_frame)` builds the engine in the worker (a TeachSession unless given); any
+    engine with TeachSession's step/done/fault/progress/mode/s1/s2/knots/document() and model/data will do.
+    """
 
     def __init__(
         self,
@@ -72,8 +74,12 @@ class ManagedSession:
         speed: float,
         frame_sink: Callable[["ManagedSession", TeachSession, bool], None] | None,
         frame_period_s: float,
+        kind: str = "teach",
+        engine_factory: Callable[[Callable[[Any], None]], Any] | None = None,
     ):
         self.id = session_id
+        self.kind = kind
+        self._engine_factory = engine_factory
         self.params = params  # the request as given (unset fields left to the engine's defaults)
         self.config = config
         self.workpiece = workpiece  # same part and placement as the engine's own copy
@@ -89,6 +95,7 @@ class ManagedSession:
         self.metrics: dict | None = None
         self.metrics_follow: dict | None = None  # without the approach knot: counted like the paper's 35
         self.document: dict | None = None
+        self.deviation: dict | None = None  # playback: actual TCP from each taught knot (max_mm, rms_mm)
         self.engine: TeachSession | None = None
         # Append-only log read by the SSE stream by index (list.append is atomic under the GIL).
         self.events: list[dict] = []
@@ -128,6 +135,7 @@ class ManagedSession:
             "speed": self.speed,
             "created_at": self.created_at,
             "metrics": self.metrics,
+            "deviation": self.deviation,
         }
 
     def detail(self) -> dict[str, Any]:
@@ -153,7 +161,7 @@ class ManagedSession:
             if self.state != "created":
                 raise InvalidTransition(f"cannot start a session that is {self.state}; only a created session can start")
             self.state = "running"
-            self._thread = threading.Thread(target=self._run, name=f"teach-{self.id[:8]}", daemon=True)
+            self._thread = threading.Thread(target=self._run, name=f"{self.kind}-{self.id[:8]}", daemon=True)
             self._thread.start()
         self._log("state", state="running")
 
@@ -193,7 +201,10 @@ class ManagedSession:
     def _run(self) -> None:
         try:
             # Built here, not in the request: compiling the MuJoCo model takes time and releases the GIL.
-            engine = TeachSession(self.config, workpiece=None, on_frame=self._on_frame)
+            if self._engine_factory is not None:
+                engine = self._engine_factory(self._on_frame)
+            else:
+                engine = TeachSession(self.config, workpiece=None, on_frame=self._on_frame)
             self.engine = engine
             self._wall0 = time.perf_counter()
             self._sim0 = float(engine.data.time)
@@ -221,6 +232,7 @@ class ManagedSession:
                 self.metrics_follow = json_safe(tracking_metrics(
                     [k["truth_z_mm"] for k in follow], [k["surface_z_mm"] for k in follow], [k["s_mm"] for k in follow]
                 ))
+                self.deviation = json_safe(self.document.get("deviation"))
                 self.progress = 1.0
                 self._finish("done")
         except TeachFault as exc:
@@ -321,6 +333,11 @@ class SessionManager:
             )
         # Placed as the engine will place it, for the viewer and the true contour before the run starts.
         workpiece = make_builtin(config.workpiece_id, config.placement)
+        return self.add(params, config, workpiece, speed)
+
+    def add(self, params: dict[str, Any], config: TeachConfig, workpiece: Any, speed: float,
+            kind: str = "teach", engine_factory: Callable[[Callable[[Any], None]], Any] | None = None) -> ManagedSession:
+        """Register a created session of any kind, within the cap on live ones (CapReached past it)."""
         with self._lock:
             live = sum(1 for s in self._sessions.values() if s.state in LIVE_STATES)
             if live >= self.max_sessions:
@@ -330,7 +347,7 @@ class SessionManager:
                 )
             session = ManagedSession(
                 uuid.uuid4().hex, params, config, workpiece, speed,
-                self._frame_sink, self._frame_period_s
+                self._frame_sink, self._frame_period_s, kind=kind, engine_factory=engine_factory,
             )
             self._sessions[session.id] = session
         return session

@@ -20,3 +20,4 @@ class Settings(BaseSettings):
     viser_port: int = Field(0, ge=0, le=65535)
     # Rate of pose updates pushed to the viewer while a session runs [Hz].
     viewer_hz: float = Field(30.0, gt=0, le=120)
+    database_url: str | None = None  # CONTOUR_TEACH_DATABASE_URL; unset = sqlite:///<data_dir>/contour-teach.db

@@ -1,0 +1,62 @@
+"""A stored program as a file: JSON, CSV or V+ text with its media type and a file name safe to hand a browser."""
+
+from __future__ import annotations
+
+import re
+import unicodedata
+from dataclasses import dataclass
+from typing import Any
+
+from sim.export import CSV_COLUMNS, to_csv, to_json, to_vplus
+
+FORMATS = ("json", "csv", "vplus")
+_EXTENSION = {"json": "json", "csv": "csv", "vplus": "pg"}  # .pg: V+ program files on Adept controllers
+_MEDIA = {"json": "application/json", "csv": "text/csv; charset=utf-8", "vplus": "text/plain; charset=utf-8"}
+_JOINTS = ("j1_deg", "j2_deg", "j3_mm", "j4_deg")
+
+
+@dataclass(frozen=True)
+class Download:
+    """One rendered export."""
+
+    text: str
+    media_type: str
+    filename: str
+
+
+def safe_filename(name: str, extension: str, fallback: str = "program") -> str:
+    """ASCII letters, digits, '-', '_' and inner dots only: no path separator, quote or control character."""
+    ascii_name = unicodedata.normalize("NFKD", name).encode("ascii", "ignore").decode("ascii")
+    stem = re.sub(r"[^A-Za-z0-9._-]+", "_", ascii_name)
+    stem = re.sub(r"\.{2,}", ".", stem).strip("._-")[:100] or fallback
+    return f"{stem}.{extension}"
+
+
+def _csv_ready(doc: dict[str, Any]) -> dict[str, Any]:
+    """Imported knots may carry only the pose: blank cells for the columns they lack (to_csv indexes them)."""
+    keys = [key for _, key in CSV_COLUMNS if key is not None]
+    knots = []
+    for k in doc["knots"]:
+        joints = k.get("joints")
+        if not (isinstance(joints, list) and len(joints) == len(_JOINTS)):
+            joints = [""] * len(_JOINTS)
+        knots.append({**{key: "" for key in keys}, **k, "joints": joints})
+    return {**doc, "knots": knots}
+
+
+def render(doc: dict[str, Any], fmt: str, name: str) -> Download:
+    """The document in `fmt` (json | csv | vplus); ValueError names the formats for anything else."""
+    if fmt not in FORMATS:
+        raise ValueError(f"format {fmt!r} is not one of {', '.join(FORMATS)}")
+    if fmt == "json":
+        text = to_json(doc)
+    elif fmt == "csv":
+        text = to_csv(_csv_ready(doc))
+    else:
+        text = to_vplus(doc, program=name)
+    return Download(text, _MEDIA[fmt], safe_filename(name, _EXTENSION[fmt]))
+
+
+def content_disposition(filename: str) -> str:
+    # safe_filename leaves nothing that needs quoting or RFC 5987 encoding.
+    return f'attachment; filename="{filename}"'

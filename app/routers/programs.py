@@ -1,0 +1,175 @@
+"""Programs resource: save a finished teaching run, list, rename, delete, import, download and play back."""
+
+from __future__ import annotations
+
+from typing import Annotated, Any, Literal
+
+from fastapi import APIRouter, Depends, HTTPException, Query, Request, Response
+from pydantic import BaseModel, ConfigDict, Field
+from starlette.concurrency import run_in_threadpool
+
+from app.documents import MAX_DOCUMENT_BYTES, DocumentError, check_document, clean_name, default_name, parse_document
+from app.downloads import FORMATS, content_disposition, render
+from app.playback_runs import PlaybackRefused, start_playback
+from app.session_manager import SessionManager, json_safe
+from app.store import Program, ProgramNotFound, Store
+
+router = APIRouter(prefix="/programs", tags=["programs"])
+
+_STRICT = ConfigDict(extra="forbid", allow_inf_nan=False)
+MAX_PAGE = 200
+
+
+class SaveIn(BaseModel):
+    """POST /api/programs: the finished session to keep, and what to call it."""
+
+    model_config = _STRICT
+    session_id: str = Field(min_length=1, max_length=64)
+    name: str | None = Field(None, description="1 to 200 characters; empty = part and knot count")
+
+
+class RenameIn(BaseModel):
+    model_config = _STRICT
+    name: str
+
+
+class PlaybackIn(BaseModel):
+    """POST /api/programs/{id}/playback."""
+
+    model_config = _STRICT
+    speed: float = Field(1.0, ge=0, le=1000, description="real-time factor of the view; 0 = as fast as possible")
+    mode: Literal["joint", "linear"] = Field("joint", description="joint: cubic joint segments (MOVE); linear: straight lines (MOVES)")
+    speed_pct: float = Field(100.0, ge=1, le=100, description="the arm's programmed speed, like V+ SPEED [% of the joint maxima]")
+
+
+def get_store(request: Request) -> Store:
+    return request.app.state.store
+
+
+def get_manager(request: Request) -> SessionManager:
+    return request.app.state.sessions
+
+
+StoreDep = Annotated[Store, Depends(get_store)]
+Manager = Annotated[SessionManager, Depends(get_manager)]
+
+
+def _unprocessable(message: str) -> HTTPException:
+    return HTTPException(status_code=422, detail=message)
+
+
+def _name(value: Any, field: str = "name") -> str:
+    try:
+        return clean_name(value, field)
+    except DocumentError as exc:
+        raise _unprocessable(str(exc)) from None
+
+
+def _found(store: Store, program_id: str) -> Program:
+    try:
+        return store.get(program_id)
+    except ProgramNotFound as exc:
+        raise HTTPException(status_code=404, detail=str(exc)) from None
+
+
+def _detail(program: Program) -> dict[str, Any]:
+    doc = program.document
+    return {**program.summary(), "params": doc.get("params"), "workpiece": doc.get("workpiece"),
+            "metrics": doc.get("metrics"), "knots": doc["knots"]}
+
+
+@router.post("", status_code=201)
+def save(body: SaveIn, store: StoreDep, manager: Manager) -> dict[str, Any]:
+    """Keep a finished teaching session (state "done") as a program."""
+    session = manager.get(body.session_id)  # SessionNotFound → 404
+    if session.kind != "teach":
+        raise HTTPException(409, f"session {session.id!r} is a {session.kind} session; only a teaching session is saved as a program")
+    if session.state != "done" or session.document is None:
+        hint = ("wait until its state is \"done\"" if session.state in ("created", "running", "paused")
+                else "only a finished run has a program; teach it again")
+        raise HTTPException(409, f"session {session.id!r} is {session.state}, not done; {hint}")
+    try:
+        doc = check_document(json_safe(session.document))
+    except DocumentError as exc:  # e.g. a run that recorded no knot
+        raise HTTPException(409, f"session {session.id!r} has no program to save: {exc}") from None
+    name = _name(body.name) if body.name is not None and body.name.strip() else default_name(doc)
+    return _detail(store.add(name, doc, session_id=session.id))
+
+
+@router.post("/import", status_code=201)
+async def import_document(request: Request, store: StoreDep,
+                          name: Annotated[str | None, Query(description="program name; empty = part and knot count")] = None
+                          ) -> dict[str, Any]:
+    """Store a path document sent as the JSON body (as downloaded, or from `contour-teach teach --out`)."""
+    declared = request.headers.get("content-length")
+    if declared is not None and declared.isdigit() and int(declared) > MAX_DOCUMENT_BYTES:
+        raise HTTPException(413, f"the document is {declared} bytes; at most {MAX_DOCUMENT_BYTES} are accepted")
+    # Read the body ourselves (not a pydantic model): json would accept NaN, and a model would turn
+    # a bad document into a list of type errors instead of one sentence about the path document.
+    chunks, size = [], 0
+    async for chunk in request.stream():
+        size += len(chunk)
+        if size > MAX_DOCUMENT_BYTES:
+            raise HTTPException(413, f"the document is over {MAX_DOCUMENT_BYTES} bytes; that many are accepted at most")
+        chunks.append(chunk)
+    try:
+        doc = parse_document(b"".join(chunks))
+    except DocumentError as exc:
+        raise _unprocessable(str(exc)) from None
+    label = _name(name) if name is not None and name.strip() else default_name(doc)
+    # The store is synchronous (a short transaction); keep the event loop free while it runs.
+    program = await run_in_threadpool(store.add, label, doc, None)
+    return _detail(program)
+
+
+@router.get("")
+def list_programs(store: StoreDep, offset: Annotated[int, Query(ge=0, le=10**9)] = 0,
+                  limit: Annotated[int, Query(ge=1, le=MAX_PAGE)] = 50) -> dict[str, Any]:
+    """Newest first, without knots: {"items", "total", "offset", "limit"}."""
+    rows, total = store.page(offset, limit)
+    return {"items": [p.summary() for p in rows], "total": total, "offset": offset, "limit": limit}
+
+
+@router.get("/{program_id}")
+def get_program(program_id: str, store: StoreDep) -> dict[str, Any]:
+    return _detail(_found(store, program_id))
+
+
+@router.patch("/{program_id}")
+def rename(program_id: str, body: RenameIn, store: StoreDep) -> dict[str, Any]:
+    name = _name(body.name)
+    try:
+        return store.rename(program_id, name).summary()
+    except ProgramNotFound as exc:
+        raise HTTPException(404, str(exc)) from None
+
+
+@router.delete("/{program_id}", status_code=204)
+def delete(program_id: str, store: StoreDep) -> Response:
+    try:
+        store.delete(program_id)
+    except ProgramNotFound as exc:
+        raise HTTPException(404, str(exc)) from None
+    return Response(status_code=204)
+
+
+@router.get("/{program_id}/export")
+def export(program_id: str, store: StoreDep,
+           format: Annotated[Literal["json", "csv", "vplus"], Query(description=" | ".join(FORMATS))] = "json") -> Response:
+    """The program as a download: the path document, one CSV row per knot, or a V+ program."""
+    program = _found(store, program_id)
+    download = render(program.document, format, program.name)
+    return Response(download.text, media_type=download.media_type,
+                    headers={"Content-Disposition": content_disposition(download.filename)})
+
+
+@router.post("/{program_id}/playback", status_code=201)
+def playback(program_id: str, store: StoreDep, manager: Manager, body: PlaybackIn | None = None) -> dict[str, Any]:
+    """Replay the program on the simulated arm: a session of kind "playback", watched at /api/sessions/{id}."""
+    body = body or PlaybackIn()
+    program = _found(store, program_id)
+    try:
+        session = start_playback(manager, program.id, program.document, body.mode, body.speed, body.speed_pct)
+    except PlaybackRefused as exc:
+        raise _unprocessable(str(exc)) from None
+    return session.detail()

@@ -1,0 +1,260 @@
+"""The program store: taught path documents in SQLite (WAL, BEGIN IMMEDIATE) or PostgreSQL, with schema migrations."""
+
+from __future__ import annotations
+
+import uuid
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from datetime import datetime, timezone
+from pathlib import Path
+from typing import Any
+
+from sqlalchemy import JSON, Column, Connection, DateTime, Float, Integer, MetaData, String, Table, event, func, text
+from sqlalchemy.engine import Engine
+from sqlalchemy.orm import defer
+from sqlmodel import Field, Session, SQLModel, create_engine, select
+
+DB_FILE = "contour-teach.db"
+# How long a connection waits for another writer's lock before giving up [ms]. Writes here are one
+# small INSERT/UPDATE each (milliseconds), so 10 s only ever runs out if something is badly stuck.
+BUSY_TIMEOUT_MS = 10_000
+
+
+class ProgramNotFound(LookupError):
+    """No program with that id (the API maps it to 404)."""
+
+
+class Program(SQLModel, table=True):
+    """One taught program: the full path document plus the columns a list shows without parsing it."""
+
+    __tablename__ = "program"
+
+    id: str = Field(primary_key=True, max_length=32)  # uuid4 hex
+    name: str = Field(max_length=200)
+    created_at: datetime = Field(sa_column=Column(DateTime(), nullable=False, index=True))  # UTC
+    updated_at: datetime = Field(sa_column=Column(DateTime(), nullable=False))  # UTC
+    session_id: str | None = Field(default=None, max_length=64)  # the teaching session it was saved from
+    workpiece_id: str | None = Field(default=None, max_length=64)
+    document: dict = Field(sa_column=Column(JSON, nullable=False))  # "contour-teach/path@1"
+    knot_count: int
+    mse_mm2: float | None = None  # Eq. 15 [mm^2]
+    std_mm: float | None = None  # Eq. 16 [mm]
+
+    def summary(self) -> dict[str, Any]:
+        """The row as the API lists it (no document)."""
+        return {
+            "id": self.id,
+            "name": self.name,
+            "created_at": _iso(self.created_at),
+            "updated_at": _iso(self.updated_at),
+            "session_id": self.session_id,
+            "workpiece_id": self.workpiece_id,
+            "knot_count": self.knot_count,
+            "mse_mm2": self.mse_mm2,
+            "std_mm": self.std_mm,
+        }
+
+
+def _now() -> datetime:
+    # Stored naive in UTC: SQLite keeps no time zone, so every value means UTC by convention.
+    return datetime.now(timezone.utc).replace(tzinfo=None)
+
+
+def _iso(value: datetime) -> str:
+    return value.replace(tzinfo=timezone.utc).isoformat()
+
+
+# --- migrations -----------------------------------------------------------------------------------
+# Applied in order at start-up; the version table says how many ran. Each migration spells out its
+# own tables (not Program.__table__) so that version 1 stays what it was when later ones change it.
+
+
+def _v1_create_program(conn: Connection) -> None:
+    md = MetaData()
+    Table(
+        "program", md,
+        Column("id", String(32), primary_key=True),
+        Column("name", String(200), nullable=False),
+        Column("created_at", DateTime(), nullable=False, index=True),
+        Column("updated_at", DateTime(), nullable=False),
+        Column("session_id", String(64)),
+        Column("workpiece_id", String(64)),
+        Column("document", JSON, nullable=False),
+        Column("knot_count", Integer, nullable=False),
+        Column("mse_mm2", Float),
+        Column("std_mm", Float),
+    )
+    md.create_all(conn)
+
+
+MIGRATIONS: list[Callable[[Connection], None]] = [_v1_create_program]
+SCHEMA_VERSION = len(MIGRATIONS)
+
+
+# --- the engine -----------------------------------------------------------------------------------
+
+
+def default_url(data_dir: Path) -> str:
+    return f"sqlite:///{Path(data_dir).resolve() / DB_FILE}"
+
+
+def _sqlite_engine(url: str) -> Engine:
+    # check_same_thread off: FastAPI runs sync endpoints in a thread pool and the pool hands a
+    # connection to whichever thread asks; each connection is still used by one thread at a time.
+    engine = create_engine(url, connect_args={"check_same_thread": False})
+
+    @event.listens_for(engine, "connect")
+    def _on_connect(dbapi_conn, _record) -> None:
+        # Take BEGIN away from the sqlite3 driver (its legacy mode begins late, and never for
+        # SELECT or DDL): SQLAlchemy's "begin" hook below emits it, so every transaction is real.
+        dbapi_conn.isolation_level = None
+        cur = dbapi_conn.cursor()
+        # busy_timeout first: switching to WAL itself needs a lock, and without the timeout a
+        # second process starting at the same moment fails with "database is locked" at once.
+        cur.execute(f"PRAGMA busy_timeout = {BUSY_TIMEOUT_MS}")
+        cur.execute("PRAGMA journal_mode = WAL")
+        # NORMAL in WAL: a commit is in the WAL file (the OS has it) before we answer, so killing
+        # the process loses nothing acknowledged; only a power cut or OS crash can drop the last
+        # commits (FULL would fsync every commit for that). tests/test_durability.py checks kill -9.
+        cur.execute("PRAGMA synchronous = NORMAL")
+        cur.execute("PRAGMA foreign_keys = ON")
+        cur.close()
+
+    @event.listens_for(engine, "begin")
+    def _on_begin(conn: Connection) -> None:
+        # Writers take the write lock at BEGIN (IMMEDIATE): a deferred transaction that reads and
+        # then writes can fail with SQLITE_BUSY without waiting, busy_timeout or not. Readers
+        # stay DEFERRED so they never queue behind writers (WAL lets them read a snapshot).
+        mode = conn.get_execution_options().get("sqlite_begin", "DEFERRED")
+        conn.exec_driver_sql(f"BEGIN {mode}")
+
+    return engine
+
+
+class Store:
+    """Programs on one database: one transaction per operation, nothing half-written."""
+
+    def __init__(self, url: str):
+        self.url = url
+        self.is_sqlite = url.startswith("sqlite")
+        if self.is_sqlite:
+            self.engine = _sqlite_engine(url)
+            self._writer = self.engine.execution_options(sqlite_begin="IMMEDIATE")
+        else:
+            # PostgreSQL & co.: their own transactions are real; READ COMMITTED is enough for
+            # single-row writes, and the version table is locked while migrating (see migrate).
+            self.engine = create_engine(url, pool_pre_ping=True)
+            self._writer = self.engine
+        self.migrate()
+
+    @classmethod
+    def open(cls, data_dir: Path, database_url: str | None = None) -> "Store":
+        """The store of the settings: CONTOUR_TEACH_DATABASE_URL, else an SQLite file in the data dir."""
+        if database_url is None:
+            Path(data_dir).mkdir(parents=True, exist_ok=True)
+        return cls(database_url or default_url(data_dir))
+
+    def close(self) -> None:
+        self.engine.dispose()
+
+    # --- transactions -------------------------------------------------------------------------
+
+    @contextmanager
+    def _write(self) -> Iterator[Session]:
+        """One write transaction (BEGIN IMMEDIATE on SQLite): committed whole or rolled back whole."""
+        with Session(self._writer, expire_on_commit=False) as session:
+            with session.begin():
+                yield session
+
+    @contextmanager
+    def _read(self) -> Iterator[Session]:
+        with Session(self.engine, expire_on_commit=False) as session:
+            with session.begin():
+                yield session
+
+    def migrate(self) -> int:
+        """Bring the schema to SCHEMA_VERSION; safe when several processes start at once."""
+        with self._writer.connect() as conn:
+            with conn.begin():  # IMMEDIATE on SQLite: a second process waits here, then sees our version
+                conn.execute(text("CREATE TABLE IF NOT EXISTS schema_version (version INTEGER NOT NULL)"))
+                if not self.is_sqlite:
+                    conn.execute(text("LOCK TABLE schema_version IN EXCLUSIVE MODE"))
+                current = conn.execute(text("SELECT max(version) FROM schema_version")).scalar() or 0
+                if current > SCHEMA_VERSION:
+                    raise RuntimeError(
+                        f"the database is at schema version {current}, newer than this program's "
+                        f"{SCHEMA_VERSION}; upgrade Contour Teach or point CONTOUR_TEACH_DATABASE_URL elsewhere"
+                    )
+                for version in range(current + 1, SCHEMA_VERSION + 1):
+                    MIGRATIONS[version - 1](conn)
+                    conn.execute(text("INSERT INTO schema_version (version) VALUES (:v)"), {"v": version})
+        return self.schema_version()
+
+    def schema_version(self) -> int:
+        with self.engine.connect() as conn:
+            return int(conn.execute(text("SELECT max(version) FROM schema_version")).scalar() or 0)
+
+    # --- programs -------------------------------------------------------------------------------
+
+    def add(self, name: str, document: dict[str, Any], session_id: str | None = None) -> Program:
+        """Store a validated path document as a new program."""
+        metrics = document.get("metrics") or {}
+        workpiece = document.get("workpiece") or {}
+        now = _now()
+        program = Program(
+            id=uuid.uuid4().hex,
+            name=name,
+            created_at=now,
+            updated_at=now,
+            session_id=session_id,
+            workpiece_id=workpiece.get("id") or (document.get("params") or {}).get("workpiece_id"),
+            document=document,
+            knot_count=len(document["knots"]),
+            mse_mm2=_number(metrics.get("mse_mm2")),
+            std_mm=_number(metrics.get("std_mm")),
+        )
+        with self._write() as session:
+            session.add(program)
+        return program
+
+    def get(self, program_id: str) -> Program:
+        with self._read() as session:
+            program = session.get(Program, program_id)
+        if program is None:
+            raise ProgramNotFound(f"no program with id {program_id!r}")
+        return program
+
+    def page(self, offset: int, limit: int) -> tuple[list[Program], int]:
+        """Newest first; the documents are not loaded (a list needs only the columns)."""
+        with self._read() as session:  # one snapshot: the total and the page agree
+            total = session.exec(select(func.count()).select_from(Program)).one()
+            rows = session.exec(
+                select(Program).options(defer(Program.document))
+                .order_by(Program.created_at.desc(), Program.id)
+                .offset(offset).limit(limit)
+            ).all()
+        return list(rows), int(total)
+
+    def count(self) -> int:
+        with self._read() as session:
+            return int(session.exec(select(func.count()).select_from(Program)).one())
+
+    def rename(self, program_id: str, name: str) -> Program:
+        with self._write() as session:
+            program = session.get(Program, program_id)
+            if program is None:
+                raise ProgramNotFound(f"no program with id {program_id!r}")
+            program.name = name
+            program.updated_at = _now()
+        return program
+
+    def delete(self, program_id: str) -> None:
+        with self._write() as session:
+            program = session.get(Program, program_id)
+            if program is None:
+                raise ProgramNotFound(f"no program with id {program_id!r}")
+            session.delete(program)
+
+
+def _number(value: Any) -> float | None:
+    return float(value) if isinstance(value, (int, float)) and not isinstance(value, bool) else None
