@@ -208,8 +208,10 @@ class Viewer:
         scene = self.server.scene
         scene.set_up_direction("+z")
         # Framed on the part (built-ins sit at x = 400 mm) with the arm in view behind it.
-        self.server.initial_camera.position = (0.62, -0.42, 0.32)
-        self.server.initial_camera.look_at = (0.36, 0.0, 0.06)
+        # A narrow lens from further away: viser's default 75 deg makes the near arm loom over the part.
+        self.server.initial_camera.fov = 0.7  # [rad], ~40 deg
+        self.server.initial_camera.position = (0.78, -0.50, 0.36)
+        self.server.initial_camera.look_at = (0.40, 0.0, 0.04)
         # The page owns every control; keep viser's own panel out of the way.
         self.server.gui.configure_theme(show_logo=False, show_share_button=False)
         self.server.gui.main_panel.minimize()
