@@ -44,6 +44,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="contour-teach", description=__doc__)
     subparsers = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     add_serve_parser(subparsers)
+    from app.cli_export import add_export_parser
+    add_export_parser(subparsers)
     # TODO(lead): drop this guard once app/cli_teach.py is committed.
     try:
         from app.cli_teach import add_teach_parser
