@@ -217,13 +217,19 @@ def test_check_document_refuses_exactly_the_non_finite(values):
 
 
 @pytest.mark.parametrize("mode", ["joint", "linear"])
-def test_playback_reaches_every_knot_within_a_tenth_of_a_mm(client, mode):
+def test_playback_reaches_every_knot_within_a_tenth_of_a_mm(client, mode, caplog):
     session = teach(client)
     pid = save(client, session["id"])["id"]
+    viewer = client.app.state.viewer
+    frames = viewer.frames
     r = client.post(f"/api/programs/{pid}/playback", json={"speed": 0, "mode": mode})
     assert r.status_code == 201, r.text
-    assert r.json()["kind"] == "playback"
+    assert r.json()["kind"] == "playback" and r.json()["params"] == {"program_id": pid, "mode": mode, "speed_pct": 100.0}
     done = wait_done(client, r.json()["id"])
+    # The viewer followed the playback like a teaching run, and no frame failed.
+    assert viewer.shown_id == done["id"] and viewer.frames > frames
+    assert not [rec for rec in caplog.records if "viewer frame failed" in rec.getMessage()]
+    assert len(done["true_contour_mm"]["s_mm"]) > 100
     assert done["state"] == "done", done["error"]
     assert done["kind"] == "playback" and done["progress"] == 1.0
     dev = done["deviation"]

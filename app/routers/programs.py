@@ -96,7 +96,12 @@ def save(body: SaveIn, store: StoreDep, manager: Manager) -> dict[str, Any]:
     return _detail(store.add(name, doc, session_id=session.id))
 
 
-@router.post("/import", status_code=201)
+# The body is read by hand (see below), so tell OpenAPI what it is.
+_DOCUMENT_BODY = {"requestBody": {"required": True, "description": "a path document (contour-teach/path@1)",
+                                  "content": {"application/json": {"schema": {"type": "object"}}}}}
+
+
+@router.post("/import", status_code=201, openapi_extra=_DOCUMENT_BODY)
 async def import_document(request: Request, store: StoreDep,
                           name: Annotated[str | None, Query(description="program name; empty = part and knot count")] = None
                           ) -> dict[str, Any]:
