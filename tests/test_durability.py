@@ -33,9 +33,10 @@ def free_port() -> int:
 def start_server(data_dir: Path, log: Path) -> tuple[subprocess.Popen, str]:
     port = free_port()
     env = {k: v for k, v in os.environ.items() if not k.startswith("CONTOUR_TEACH_")}
-    exe = Path(sys.executable).with_name("contour-teach")
+    exe = Path(sys.executable).with_name("contour-teach")  # the console script, as a user starts it
+    cmd = [str(exe)] if exe.is_file() else [sys.executable, "-m", "app.cli"]
     proc = subprocess.Popen(
-        [str(exe), "serve", "--port", str(port), "--data-dir", str(data_dir), "--log-level", "warning"],
+        [*cmd, "serve", "--port", str(port), "--data-dir", str(data_dir), "--log-level", "warning"],
         stdout=log.open("ab"), stderr=subprocess.STDOUT, env=env,
     )
     base = f"http://127.0.0.1:{port}"
