@@ -11,7 +11,7 @@ from sim.config import TeachConfig
 from sim.metrics import tracking_metrics
 from sim.playback import PLAYBACK_MODES, PlaybackSession
 from sim.robot import SENSOR_SITES
-from sim.workpieces import make_builtin
+from sim.workpieces import builtin_ids, make_builtin
 
 PLAYBACK_FORMAT = "contour-teach/playback@1"
 
@@ -112,7 +112,9 @@ def start_playback(manager: Any, program_id: str, doc: dict[str, Any], mode: str
         raise PlaybackRefused(f"mode must be one of {PLAYBACK_MODES}, not {mode!r}")
     if not doc.get("knots"):
         raise PlaybackRefused("the program has no knots to play back")
-    played_doc, config = playback_document(doc, manager.workpiece_ids)
+    # Built-in parts only, even if the manager learns uploaded ones: sim.playback rebuilds the part
+    # from the document with make_builtin (an uploaded mesh is not in the document).
+    played_doc, config = playback_document(doc, [w for w in manager.workpiece_ids if w in builtin_ids()])
     workpiece = make_builtin(config.workpiece_id, config.placement)  # for the viewer before the run starts
     params = {"program_id": program_id, "mode": mode, "speed_pct": speed_pct}
 
