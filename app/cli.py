@@ -6,6 +6,9 @@ import argparse
 import sys
 from pathlib import Path
 
+from app.cli_export import add_export_parser
+from app.cli_teach import add_teach_parser
+
 
 def _serve(args: argparse.Namespace) -> int:
     import uvicorn
@@ -43,17 +46,9 @@ def add_serve_parser(subparsers: argparse._SubParsersAction) -> None:
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="contour-teach", description=__doc__)
     subparsers = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    add_teach_parser(subparsers)
     add_serve_parser(subparsers)
-    from app.cli_export import add_export_parser
     add_export_parser(subparsers)
-    # TODO(lead): drop this guard once app/cli_teach.py is committed.
-    try:
-        from app.cli_teach import add_teach_parser
-    except ModuleNotFoundError as exc:
-        if exc.name != "app.cli_teach":
-            raise  # a missing dependency inside cli_teach must not be hidden
-    else:
-        add_teach_parser(subparsers)
     return parser
 
 
