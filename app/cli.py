@@ -1,4 +1,4 @@
-"""The `contour-teach` console script: argparse subcommands (`serve` here; `teach` from app.cli_teach)."""
+"""The `contour-teach` console script: `teach` (headless run), `serve` (the web app), `export` (JSON, CSV, V+)."""
 
 from __future__ import annotations
 
