@@ -14,9 +14,11 @@ from fastapi.responses import JSONResponse
 from fastapi.staticfiles import StaticFiles
 
 from app.routers import health, programs, sessions, workpieces
+from app.routers import viewer as viewer_api
 from app.session_manager import SessionError, SessionManager
 from app.settings import Settings
 from app.store import Store
+from app.workpiece_library import WorkpieceLibrary
 from sim.config import ConfigError, TeachConfig
 from sim.workpieces import builtin_workpieces
 
@@ -50,6 +52,9 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         app.state.settings = cfg
         app.state.store = Store.open(cfg.data_dir, cfg.database_url)
         app.state.workpieces = _catalogue()
+        # Uploaded parts survive restarts: rebuilt from <data_dir>/workpieces before the first request.
+        app.state.library = WorkpieceLibrary(cfg.data_dir)
+        app.state.workpieces.update(app.state.library.load_all())
         app.state.defaults = _as_dict(TeachConfig.from_dict({}))
         viewer = Viewer(port=cfg.viser_port)
         app.state.viewer = viewer
@@ -59,6 +64,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             frame_sink=viewer.push_frame,
             frame_hz=cfg.viewer_hz,
             on_start=viewer.show,
+            workpiece_lookup=app.state.workpieces.get,  # the live catalogue: uploads appear and go
         )
         try:
             yield
@@ -97,6 +103,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     for router in (health.router, sessions.router, workpieces.router):
         app.include_router(router, prefix="/api")
     app.include_router(programs.router, prefix="/api")
+    app.include_router(viewer_api.router, prefix="/api")
 
     from app.viewer_proxy import router as viewer_router
 

@@ -9,7 +9,7 @@ import time
 import uuid
 from typing import Any, Callable
 
-from app.geometry import line_of, true_contour_mm
+from app.geometry import line_of, resolve_line, true_contour_mm
 from sim.config import ConfigError, TeachConfig
 from sim.metrics import tracking_metrics
 from sim.teach import TeachFault, TeachSession
@@ -204,7 +204,8 @@ class ManagedSession:
             if self._engine_factory is not None:
                 engine = self._engine_factory(self._on_frame)
             else:
-                engine = TeachSession(self.config, workpiece=None, on_frame=self._on_frame)
+                # The placed part built for this session (an upload from the catalogue, or a built-in).
+                engine = TeachSession(self.config, workpiece=self.workpiece, on_frame=self._on_frame)
             self.engine = engine
             self._wall0 = time.perf_counter()
             self._sim0 = float(engine.data.time)
@@ -314,25 +315,35 @@ class SessionManager:
         frame_sink: Callable[[ManagedSession, TeachSession, bool], None] | None = None,
         frame_hz: float = 30.0,
         on_start: Callable[[ManagedSession], None] | None = None,
+        workpiece_lookup: Callable[[str], Any] | None = None,
     ):
         self.max_sessions = max_sessions
         self.workpiece_ids = list(workpiece_ids)
         self._frame_sink = frame_sink
         self._frame_period_s = 1.0 / frame_hz
         self._on_start = on_start
+        # id -> catalogue Workpiece (built-ins and uploads) or None; without it only built-ins exist.
+        self._workpiece_lookup = workpiece_lookup
         self._sessions: dict[str, ManagedSession] = {}
         self._lock = threading.Lock()
 
     def create(self, params: dict[str, Any], speed: float) -> ManagedSession:
         """Validate through the engine (ConfigError propagates) and register a created session."""
-        config = TeachConfig.from_dict(params)
-        if config.workpiece_id not in self.workpiece_ids:
+        # First pass without the end point (not an engine field): checks the placement of a built-in.
+        first = TeachConfig.from_dict({**params, "path": {k: v for k, v in (params.get("path") or {}).items() if k != "end_mm"}})
+        wid = first.workpiece_id
+        known = self._workpiece_lookup(wid) if self._workpiece_lookup is not None else None
+        if known is None and (self._workpiece_lookup is not None or wid not in self.workpiece_ids):
             # TeachConfig leaves the catalogue to sim.workpieces; say it here as the engine would.
-            raise ConfigError(
-                "workpiece_id", f"unknown workpiece {config.workpiece_id!r}; built-ins: {self.workpiece_ids}"
-            )
-        # Placed as the engine will place it, for the viewer and the true contour before the run starts.
-        workpiece = make_builtin(config.workpiece_id, config.placement)
+            raise ConfigError("workpiece_id", f"unknown workpiece {wid!r}; GET /api/workpieces lists them "
+                                              f"(built-ins: {self.workpiece_ids})")
+        if known is not None and known.kind == "upload":
+            workpiece = known  # placed at upload; its own mesh and ray ground truth
+        else:
+            # Placed as the engine would place it, for the viewer and the true contour before the run starts.
+            workpiece = make_builtin(wid, first.placement)
+        params = resolve_line(params, workpiece)
+        config = TeachConfig.from_dict(params)
         return self.add(params, config, workpiece, speed)
 
     def add(self, params: dict[str, Any], config: TeachConfig, workpiece: Any, speed: float,

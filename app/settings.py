@@ -20,4 +20,7 @@ class Settings(BaseSettings):
     viser_port: int = Field(0, ge=0, le=65535)
     # Rate of pose updates pushed to the viewer while a session runs [Hz].
     viewer_hz: float = Field(30.0, gt=0, le=120)
+    # Uploaded meshes (POST /api/workpieces): body cap [MB = 10^6 bytes] → 413, and face cap → 422.
+    max_upload_mb: float = Field(50.0, gt=0, le=2000)
+    max_faces: int = Field(500_000, ge=100, le=5_000_000)
     database_url: str | None = None  # CONTOUR_TEACH_DATABASE_URL; unset = sqlite:///<data_dir>/contour-teach.db

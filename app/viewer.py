@@ -30,7 +30,7 @@ import numpy as np
 import trimesh
 import viser
 
-from app.geometry import line_of, true_contour_mm
+from app.geometry import line_of, ray_mesh_hit_mm, true_contour_mm
 from sim.robot import GROUP_TABLE, TCP_SITE
 
 log = logging.getLogger(__name__)
@@ -43,6 +43,8 @@ _KNOT_COLOR = (255, 170, 0)
 _TRACE_COLOR = (255, 120, 0)
 _TRUE_COLOR = (40, 110, 255)
 _WORKPIECE_COLOR = (170, 175, 185)
+_PICK_COLOR = (220, 30, 200)
+_MAX_PICKS = 100  # clicks kept for GET /api/viewer/picks
 # sim.robot's groups: 0 robot visual, 1 robot collision, 2 table, 3 workpiece (drawn from its trimesh).
 _VISUAL_GROUPS = (0, GROUP_TABLE)
 
@@ -198,6 +200,9 @@ class Viewer:
         self._tcp_site: int | None = None
         self._workpiece_nodes: dict[str, Any] = {}
         self._knot_count = -1
+        # Clicks on a part: {seq, workpiece_id, x_mm, y_mm, z_mm}, read by the page through the API.
+        self.picks: deque[dict] = deque(maxlen=_MAX_PICKS)
+        self._pick_seq = 0
         self.frames = 0
         self.busy_s = 0.0  # wall time spent inside push_frame, for bench/viewer.py
         self.frame_costs_s: deque[float] = deque(maxlen=20_000)
@@ -226,6 +231,10 @@ class Viewer:
             point_shape="circle", precision="float32", visible=False,
         )
         self.tcp = scene.add_frame("/tool/tcp", axes_length=0.03, axes_radius=0.0015)
+        self.pick_points = scene.add_point_cloud(
+            "/picks", np.zeros((1, 3), np.float32), _PICK_COLOR, point_size=0.006,
+            point_shape="circle", precision="float32", visible=False,
+        )
 
     def _build_arm(self, model: mujoco.MjModel) -> None:
         signature = model_signature(model)
@@ -268,6 +277,7 @@ class Viewer:
                 f"/workpiece/{key}", np.asarray(mesh.vertices, np.float32) * MM,
                 np.asarray(mesh.faces, np.uint32), color=_WORKPIECE_COLOR,
             )
+            self._workpiece_nodes[key].on_click(lambda event, wp=workpiece: self._on_pick(wp, event))
         for k, node in self._workpiece_nodes.items():
             node.visible = k == key
 
@@ -342,6 +352,53 @@ class Viewer:
         self.knots.points = (tcp * MM).astype(np.float32)  # the taught path: where the program sends the TCP
         self.knots.visible = True
         self.trace.points = _segments(traced * MM)  # the traced contour, to compare with the true one
+
+    # --- preview and picking (no session) ------------------------------------------------------
+
+    def preview(self, workpiece: Any, start_mm: Any = None, end_mm: Any = None) -> None:
+        """Show `workpiece` and the surface under the line start → end [mm] (the part's own line when unset).
+
+        Detaches the scene from any session (its frames stop moving the view) until the next show().
+        """
+        with self._lock:
+            self._shown_id = f"preview:{workpiece.id}"
+            self._knot_count = -1
+            start = start_mm if start_mm is not None else workpiece.contour_start_mm
+            if end_mm is not None:
+                dx, dy = float(end_mm[0]) - float(start[0]), float(end_mm[1]) - float(start[1])
+                length, yaw = float(np.hypot(dx, dy)), float(np.degrees(np.arctan2(dy, dx)))
+            else:
+                length, yaw = float(workpiece.length_mm), float(workpiece.yaw_deg)
+            with self.server.atomic():
+                self._show_workpiece(workpiece)
+                pts = true_contour_mm(workpiece, start, yaw, max(length, 1e-3))[:, 1:] * MM
+                self.true_contour.points = _segments(pts)
+                self._set_knots([])
+            self.server.flush()
+
+    def _on_pick(self, workpiece: Any, event: Any) -> None:
+        """A click on a part (viser runs this in its thread pool): where the click ray meets the part [mm]."""
+        hit = ray_mesh_hit_mm(workpiece.mesh, np.asarray(event.ray_origin) / MM, event.ray_direction)
+        if hit is None:
+            return  # viser's ray and ours disagree by a hair at a silhouette edge: no pick
+        with self._lock:
+            self._pick_seq += 1
+            self.picks.append({"seq": self._pick_seq, "workpiece_id": workpiece.id,
+                               "x_mm": round(float(hit[0]), 3), "y_mm": round(float(hit[1]), 3),
+                               "z_mm": round(float(hit[2]), 3)})
+            last = np.array([[p["x_mm"], p["y_mm"], p["z_mm"]] for p in list(self.picks)[-2:]], np.float32) * MM
+            self.pick_points.points = last
+            self.pick_points.visible = True
+        self.server.flush()
+
+    @property
+    def pick_seq(self) -> int:
+        return self._pick_seq
+
+    def picks_after(self, seq: int) -> list[dict]:
+        """Clicks with a sequence number above `seq`, oldest first."""
+        with self._lock:
+            return [p for p in self.picks if p["seq"] > seq]
 
     def client_count(self) -> int:
         return len(self.server.get_clients())

@@ -33,6 +33,9 @@ class PathIn(BaseModel):
         Field(None, description="start point x, y in the work object frame [mm]")
     )
     yaw_deg: float | None = Field(None, ge=-360, le=360, description="direction of travel [deg]")
+    end_mm: tuple[Annotated[float, Field(ge=-2000, le=2000)], Annotated[float, Field(ge=-2000, le=2000)]] | None = (
+        Field(None, description="end point x, y [mm]: sets yaw_deg and length_mm from the start (give one or the other)")
+    )
     length_mm: float | None = Field(None, gt=0, le=2000, description="contour length to teach [mm]")
     margin_mm: float | None = Field(None, ge=0, le=100, description="safety margin at both ends [mm]")
     step_mm: float | None = Field(None, gt=0, le=100, description="step length; empty = SDD [mm]")
@@ -64,6 +67,8 @@ class SessionIn(BaseModel):
         params = self.model_dump(exclude_unset=True, exclude_none=True, exclude={"speed"})
         if "path" in params and "start_mm" in params["path"]:
             params["path"]["start_mm"] = list(params["path"]["start_mm"])
+        if "path" in params and "end_mm" in params["path"]:
+            params["path"]["end_mm"] = list(params["path"]["end_mm"])
         return params
 
 
