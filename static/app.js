@@ -235,7 +235,7 @@ async function refreshList() {
     const tr = document.createElement("tr");
     tr.dataset.id = s.id;
     if (s.id === current) tr.className = "current";
-    const cells = [s.id.slice(0, 8), s.workpiece_id, s.state, `${Math.round(100 * s.progress)} %`, s.knot_count,
+    const cells = [s.id.slice(0, 8), s.kind === "playback" ? `${s.workpiece_id} (playback)` : s.workpiece_id, s.state, `${Math.round(100 * s.progress)} %`, s.knot_count,
       s.metrics ? fmt(s.metrics.mse_mm2) : "—"];
     cells.forEach((text, i) => {
       const td = document.createElement("td");
@@ -342,5 +342,8 @@ async function init() {
   setInterval(refreshList, 2000);
   document.body.dataset.ready = "1";
 }
+
+// For static/programs.js: which session the page follows, and following another (a playback).
+window.contourTeach = { current: () => current, select: (id) => select(id) };
 
 init();

@@ -1,0 +1,347 @@
+// Contour Teach programs: save a finished teaching run, list (paged), rename, delete, download,
+// import a path document and play a program back on the simulated arm.
+//
+// Kept apart from app.js (and wrapped in an IIFE) because classic scripts share one global scope:
+// app.js already declares `$`, `api`, `fmt`, ... at top level, and redeclaring them here would be a
+// SyntaxError. From app.js this file uses only the optional `window.contourTeach` hook and the DOM.
+"use strict";
+
+(() => {
+  const $ = (id) => document.getElementById(id);
+  const PAGE = 10;                         // programs per page of the list
+  const TERMINAL = ["done", "failed", "stopped"];
+  const POLL_MS = 250;                     // playback progress refresh
+
+  let offset = 0;
+  let total = 0;
+  let saveFor = null;                      // id of the finished teaching session Save would keep
+  let playback = null;                     // {id, program, timer} of the playback being watched
+
+  // --- API: errors become sentences -------------------------------------------------------------
+
+  const STATUS_WORDS = {
+    400: "Bad request", 404: "Not found", 409: "Not possible now", 413: "Too large",
+    415: "Wrong content type", 422: "Invalid", 429: "Too many sessions", 500: "Server error",
+    502: "Server unreachable", 503: "Server busy",
+  };
+
+  // FastAPI's own validation errors are a list of {loc, msg}; ours are one string.
+  function detailText(detail) {
+    if (typeof detail === "string") return detail;
+    if (Array.isArray(detail)) {
+      return detail.map((d) => {
+        const loc = Array.isArray(d.loc) ? d.loc.filter((p) => p !== "body").join(".") : "";
+        return loc ? `${loc}: ${d.msg}` : String(d.msg);
+      }).join("; ");
+    }
+    return JSON.stringify(detail);
+  }
+
+  async function call(method, url, { json, body, contentType } = {}) {
+    const opts = { method, headers: {} };
+    if (json !== undefined) {
+      opts.headers["Content-Type"] = "application/json";
+      opts.body = JSON.stringify(json);
+    } else if (body !== undefined) {
+      opts.headers["Content-Type"] = contentType;
+      opts.body = body;
+    }
+    let res;
+    try {
+      res = await fetch(url, opts);
+    } catch (e) {
+      throw new Error(`The server did not answer (${e.message}). Is contour-teach serve running?`);
+    }
+    if (res.status === 204) return null;
+    let data = null;
+    try { data = await res.json(); } catch (_) { /* not JSON: never show a raw body */ }
+    if (!res.ok) {
+      const words = STATUS_WORDS[res.status] || `Error ${res.status}`;
+      const detail = data && data.detail !== undefined ? detailText(data.detail) : (res.statusText || "no details");
+      throw new Error(`${words}: ${detail}`);
+    }
+    return data;
+  }
+
+  function say(msg, isError) {
+    const ok = $("prog-message"), bad = $("prog-error");
+    ok.hidden = true;
+    bad.hidden = true;
+    if (!msg) return;
+    const box = isError ? bad : ok;
+    box.textContent = msg;
+    box.hidden = false;
+  }
+  const fail = (prefix) => (e) => say(`${prefix}: ${e.message}`, true);
+
+  const num = (v, digits = 2) => (v === null || v === undefined || !Number.isFinite(Number(v)) ? "—" : Number(v).toFixed(digits));
+  const localTime = (iso) => {
+    const t = new Date(iso);
+    return Number.isNaN(t.getTime()) ? String(iso) : t.toLocaleString();
+  };
+
+  function el(tag, props = {}, ...children) {
+    const node = document.createElement(tag);
+    Object.assign(node, props);
+    node.append(...children);
+    return node;
+  }
+
+  // --- Save: enabled while the session on the page is a finished teaching run ---------------------
+
+  // The page's current session: app.js's hook when it exists; otherwise the 8-character id in the
+  // live panel, matched against the sessions list (the hook may be lost in a merge; this keeps working).
+  async function currentSession() {
+    const hook = window.contourTeach && window.contourTeach.current && window.contourTeach.current();
+    const rows = await call("GET", "/api/sessions");
+    if (hook) return rows.find((s) => s.id === hook) || null;
+    const short = $("session-id").textContent.trim();
+    const hits = rows.filter((s) => s.id.startsWith(short));
+    return short && hits.length === 1 ? hits[0] : null;
+  }
+
+  async function updateSave() {
+    const state = $("state").dataset.state;
+    saveFor = null;
+    $("prog-save-btn").disabled = true;
+    if (state !== "done") {
+      $("prog-save-for").textContent = "Finish a teaching run to save it as a program.";
+      return;
+    }
+    let s;
+    try {
+      s = await currentSession();
+    } catch (e) {
+      $("prog-save-for").textContent = `Cannot tell which session is done: ${e.message}`;
+      return;
+    }
+    if (!s || s.state !== "done") {
+      $("prog-save-for").textContent = "Finish a teaching run to save it as a program.";
+    } else if (s.kind !== "teach") {
+      $("prog-save-for").textContent = `Session ${s.id.slice(0, 8)} is a ${s.kind} run; only a teaching run is saved.`;
+    } else {
+      saveFor = s.id;
+      $("prog-save-btn").disabled = false;
+      $("prog-save-for").textContent = `Session ${s.id.slice(0, 8)} (${s.workpiece_id}, ${s.knot_count} knots) is done.`;
+    }
+  }
+
+  async function save() {
+    if (!saveFor) return;
+    say("");
+    const name = $("prog-name").value.trim();
+    try {
+      const p = await call("POST", "/api/programs", { json: { session_id: saveFor, ...(name ? { name } : {}) } });
+      $("prog-name").value = "";
+      say(`Saved “${p.name}” (${p.knot_count} knots).`);
+      offset = 0;  // newest first: the new program is on the first page
+      await refresh();
+    } catch (e) {
+      fail("Save")(e);
+    }
+  }
+
+  // --- the list ---------------------------------------------------------------------------------
+
+  async function refresh() {
+    let page;
+    try {
+      page = await call("GET", `/api/programs?offset=${offset}&limit=${PAGE}`);
+    } catch (e) {
+      fail("Programs list")(e);
+      return;
+    }
+    total = page.total;
+    if (page.items.length === 0 && offset > 0) {  // the last row of the last page went away
+      offset = Math.max(0, offset - PAGE);
+      return refresh();
+    }
+    const tbody = $("program-list").querySelector("tbody");
+    tbody.replaceChildren(...page.items.map(row));
+    $("prog-empty").hidden = total > 0;
+    $("prog-page").textContent = total ? `${offset + 1}–${offset + page.items.length} of ${total}` : "";
+    $("prog-prev").disabled = offset === 0;
+    $("prog-next").disabled = offset + PAGE >= total;
+  }
+
+  function row(p) {
+    const tr = el("tr");
+    tr.dataset.id = p.id;
+    const nameCell = el("td", { className: "name" }, el("span", { className: "pname", textContent: p.name }));
+    const exportUrl = (fmt) => `/api/programs/${encodeURIComponent(p.id)}/export?format=${fmt}`;
+    // `download` with no value: the browser keeps the server's Content-Disposition file name.
+    const link = (fmt, text) => el("a", { href: exportUrl(fmt), textContent: text, download: "", className: `dl-${fmt}` });
+    const mode = el("select", { className: "pb-mode", title: "joint: joint-space moves (MOVE); linear: straight lines (MOVES)" },
+      el("option", { value: "joint", textContent: "joint" }), el("option", { value: "linear", textContent: "linear" }));
+    const play = el("button", { type: "button", className: "pb-play", textContent: "play back" });
+    play.onclick = () => startPlayback(p, mode.value);
+    const rename = el("button", { type: "button", className: "rename", textContent: "rename" });
+    rename.onclick = () => editName(tr, p);
+    const del = el("button", { type: "button", className: "delete", textContent: "delete" });
+    del.onclick = () => remove(p);
+    tr.append(
+      nameCell,
+      el("td", { textContent: localTime(p.created_at), title: p.created_at }),
+      el("td", { textContent: p.workpiece_id || "—" }),
+      el("td", { className: "n", textContent: p.knot_count }),
+      el("td", { className: "n", textContent: num(p.mse_mm2) }),
+      el("td", { className: "n", textContent: num(p.std_mm) }),
+      el("td", { className: "dl" }, link("json", "JSON"), " ", link("csv", "CSV"), " ", link("vplus", "V+")),
+      el("td", { className: "pb" }, mode, " ", play),
+      el("td", { className: "act" }, rename, " ", del),
+    );
+    return tr;
+  }
+
+  function editName(tr, p) {
+    const cell = tr.querySelector("td.name");
+    const input = el("input", { type: "text", className: "rename-input", value: p.name, maxLength: 200 });
+    const ok = el("button", { type: "button", className: "rename-ok", textContent: "save" });
+    const cancel = el("button", { type: "button", className: "rename-cancel", textContent: "cancel" });
+    const commit = async () => {
+      say("");
+      try {
+        const q = await call("PATCH", `/api/programs/${encodeURIComponent(p.id)}`, { json: { name: input.value } });
+        say(`Renamed to “${q.name}”.`);
+        await refresh();
+      } catch (e) {
+        fail("Rename")(e);  // the field stays open with what was typed, to be corrected
+        input.focus();
+      }
+    };
+    ok.onclick = commit;
+    cancel.onclick = () => refresh();
+    input.onkeydown = (ev) => {
+      if (ev.key === "Enter") commit();
+      if (ev.key === "Escape") refresh();
+    };
+    cell.replaceChildren(input, " ", ok, " ", cancel);
+    input.focus();
+    input.select();
+  }
+
+  async function remove(p) {
+    if (!window.confirm(`Delete program “${p.name}”? This cannot be undone.`)) return;
+    say("");
+    try {
+      await call("DELETE", `/api/programs/${encodeURIComponent(p.id)}`);
+      say(`Deleted “${p.name}”.`);
+    } catch (e) {
+      fail("Delete")(e);
+    }
+    await refresh();
+  }
+
+  // --- import -----------------------------------------------------------------------------------
+
+  async function importFile() {
+    const input = $("prog-import");
+    const file = input.files && input.files[0];
+    if (!file) return;
+    say("");
+    const stem = file.name.replace(/\.[^.]*$/, "") || file.name;
+    try {
+      // The File itself is the body: the browser streams it and sends its length, so the server can
+      // refuse a huge file (413) before anything is read into this page's memory.
+      const p = await call("POST", `/api/programs/import?name=${encodeURIComponent(stem)}`,
+        { body: file, contentType: "application/json" });
+      say(`Imported “${p.name}” (${p.knot_count} knots).`);
+      offset = 0;
+      await refresh();
+    } catch (e) {
+      fail(`Import of ${file.name}`)(e);
+    } finally {
+      input.value = "";  // choosing the same file again fires change again
+    }
+  }
+
+  // --- playback ---------------------------------------------------------------------------------
+
+  // The page's Speed field (× real time, 0 = fastest); empty means 1 like the API's default.
+  function pageSpeed() {
+    const f = $("speed");
+    if (!f || f.value === "") return 1;
+    if (f.validity && f.validity.badInput) throw new Error("Speed: not a number");
+    const v = Number(f.value);
+    if (!Number.isFinite(v)) throw new Error("Speed: not a number");
+    return v;
+  }
+
+  async function startPlayback(p, mode) {
+    say("");
+    let s;
+    try {
+      s = await call("POST", `/api/programs/${encodeURIComponent(p.id)}/playback`, { json: { speed: pageSpeed(), mode } });
+    } catch (e) {
+      fail(`Play back “${p.name}”`)(e);
+      return;
+    }
+    if (playback) clearTimeout(playback.timer);
+    playback = { id: s.id, program: p, mode, timer: null };
+    $("playback").hidden = false;
+    $("pb-title").textContent = `“${p.name}”, ${mode} (session ${s.id.slice(0, 8)})`;
+    $("pb-deviation").hidden = true;
+    $("pb-path-row").hidden = mode !== "linear";
+    showPlayback(s);
+    // The viewer switches to a session when it starts; the main panel follows it too when app.js
+    // offers its hook (live state, then the played path's plots).
+    if (window.contourTeach && typeof window.contourTeach.select === "function") {
+      try { window.contourTeach.select(s.id); } catch (_) { /* the panel here still shows it */ }
+    }
+    poll(s.id);
+  }
+
+  function showPlayback(s) {
+    $("pb-state").textContent = s.state + (s.error ? `: ${s.error}` : "");
+    $("pb-state").dataset.state = s.state;
+    $("pb-progress").value = s.progress || 0;
+    $("pb-knots").textContent = `${s.knot_count ?? 0} of ${playback.program.knot_count}`;
+    const d = s.deviation;
+    if (d) {
+      $("pb-deviation").hidden = false;
+      $("pb-max").textContent = num(d.max_mm, 3);
+      $("pb-rms").textContent = num(d.rms_mm, 3);
+      $("pb-path").textContent = num(d.path_max_mm, 3);
+    }
+    if (s.state === "failed" || s.state === "stopped") say(`Playback ${s.state}${s.error ? ": " + s.error : ""}`, true);
+  }
+
+  async function poll(id) {
+    if (!playback || playback.id !== id) return;  // a newer playback took over
+    try {
+      const s = await call("GET", `/api/sessions/${encodeURIComponent(id)}`);
+      if (!playback || playback.id !== id) return;
+      showPlayback(s);
+      if (TERMINAL.includes(s.state)) return;
+    } catch (e) {
+      fail("Playback")(e);  // e.g. the session was deleted from the sessions list
+      return;
+    }
+    playback.timer = setTimeout(() => poll(id), POLL_MS);
+  }
+
+  // --- wiring -----------------------------------------------------------------------------------
+
+  function init() {
+    $("prog-save-btn").onclick = save;
+    $("prog-name").onkeydown = (ev) => { if (ev.key === "Enter" && !$("prog-save-btn").disabled) save(); };
+    $("prog-import").onchange = importFile;
+    $("prog-prev").onclick = () => { offset = Math.max(0, offset - PAGE); refresh(); };
+    $("prog-next").onclick = () => { if (offset + PAGE < total) { offset += PAGE; refresh(); } };
+    // app.js marks the live state on #state; a change of state or of session may enable Save.
+    // Status events re-set the same attribute many times a second; act only when it says something new.
+    let seen = "";
+    const watch = new MutationObserver(() => {
+      const key = `${$("state").dataset.state}|${$("session-id").textContent}`;
+      if (key !== seen) { seen = key; updateSave(); }
+    });
+    watch.observe($("state"), { attributes: true, attributeFilter: ["data-state"] });
+    watch.observe($("session-id"), { childList: true, characterData: true, subtree: true });
+    seen = `${$("state").dataset.state}|${$("session-id").textContent}`;
+    updateSave();
+    refresh().then(() => { document.body.dataset.programsReady = "1"; });
+  }
+
+  if (document.readyState === "loading") document.addEventListener("DOMContentLoaded", init);
+  else init();
+})();
