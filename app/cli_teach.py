@@ -41,7 +41,9 @@ def add_teach_parser(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--approach-height-mm", type=float, default=None,
                    help="TCP height where the approach starts [mm] (default: part top + SR + 20)")
     p.add_argument("--max-steps", type=int, default=_P.max_steps, help="moves before giving up (default 400)")
-    p.add_argument("--algorithm", default="dual_sensor", help="teaching algorithm (default dual_sensor)")
+    p.add_argument("--algorithm", default="dual_sensor", choices=["dual_sensor", "edge_search"],
+                   help="dual_sensor: the paper's Table 1 (default); edge_search: beyond the paper, searches "
+                        "sensor 1's switching height at every station (about 4x the moves)")
     p.add_argument("--seed", type=int, default=0, help="random seed of the sensor noise (default 0)")
     p.add_argument("--out", type=Path, help="write the path document (JSON) here")
     p.add_argument("--csv", type=Path, help="write one row per knot (CSV, units in the header) here")

@@ -1,4 +1,8 @@
-"""Teaching algorithms: from the two digital sensor outputs to the next move (Table 1 first; pluggable)."""
+"""Teaching algorithms: from the two digital sensor outputs to the next move (Table 1 first; pluggable).
+
+An algorithm sees only what the real controller sees: the two switch states read at rest after each
+move. It answers with the next move in the path frame and whether the pose reached is a knot.
+"""
 
 from __future__ import annotations
 
@@ -8,11 +12,14 @@ from typing import Protocol
 
 @dataclass(frozen=True)
 class Move:
-    """One step of the follow phase, in the path frame: forward along travel, up (negative = down) [mm]."""
+    """One move of the follow phase, in the path frame: forward along travel, up (negative = down) [mm].
 
-    mode: str  # descend | flat | ascend
+    record: the pose reached is a knot (Table 1 records every move; a search records only its result)."""
+
+    mode: str  # descend | flat | ascend (the knot's label), or probe for an unrecorded search move
     forward_mm: float
     up_mm: float
+    record: bool = True
 
 
 class Algorithm(Protocol):
@@ -39,7 +46,89 @@ class DualSensorLogic:
         return Move("descend", step_mm, -step_mm)
 
 
-ALGORITHMS: dict[str, type] = {"dual_sensor": DualSensorLogic}
+class EdgeSearch:
+    """Beyond the paper, with the same two switches: find sensor 1's switching height at every station.
+
+    After each forward step the tool searches vertically for the height where sensor 1 changes state
+    (steps doubling from 4 tol to bracket it, then bisection down to `tol_mm`) and records the knot at
+    the highest height where S1 is still on, so the traced surface z - SR is within tol_mm of the true
+    one under the TCP. The forward step climbs or sinks by the slope of the last two knots, so the
+    search starts near the answer. Sensor 2 guards the descent: with S2 on and S1 off (the part rises
+    ahead, within SR - SDD of the leading sensor) the tool does not search lower, and records the
+    knot where it is, as Table 1 would. Costs several moves per knot instead of one.
+    """
+
+    climb_steps = 2.0
+
+    def __init__(self, tol_mm: float = 0.05, max_probes: int = 16):
+        self.tol_mm = tol_mm
+        self.max_probes = max_probes
+        self._z = 0.0  # TCP height relative to where the follow phase began [mm]
+        self._knot_z: list[float] = []  # heights of the recorded knots, same reference
+        self._need_forward = True
+        self._new_station()
+
+    def _new_station(self) -> None:
+        self._station_z = self._z  # arrival height at this station
+        self._lo: float | None = None  # highest height seen ON at this station
+        self._hi: float | None = None  # lowest height seen OFF at this station
+        self._delta = 0.0
+        self._probes = 0
+
+    def _probe(self, forward_mm: float, up_mm: float) -> Move:
+        self._z += up_mm
+        return Move("probe", forward_mm, up_mm, record=False)
+
+    def next_move(self, s1: bool, s2: bool, step_mm: float) -> Move:
+        if self._need_forward:
+            self._need_forward = False
+            self._new_station()
+            slope = 0.0
+            if len(self._knot_z) >= 2:
+                slope = (self._knot_z[-1] - self._knot_z[-2]) / step_mm
+            # Follow the last slope, climbing up to 2 steps (a 63 deg rise) but sinking at most one.
+            up = max(-step_mm, min(self.climb_steps * step_mm, slope * step_mm))
+            if s2:
+                # The part rises within SR - SDD of the leading sensor: never sink; and with sensor 1
+                # out of range as well (Table 1's 01) the rise is steep, so climb as Table 1 would.
+                up = max(up, 0.0 if s1 else step_mm)
+            move = self._probe(step_mm, up)
+            self._station_z = self._z
+            return move
+        self._probes += 1
+        if s1:
+            self._lo = self._z if self._lo is None else max(self._lo, self._z)
+        else:
+            self._hi = self._z if self._hi is None else min(self._hi, self._z)
+        bracketed = self._lo is not None and self._hi is not None
+        # Searching lower than two steps below the arrival height means the part falls away faster
+        # than 63 deg: there the sensor's own footprint (not its centre ray) nears the surface behind.
+        too_deep = self._lo is None and self._station_z - self._z >= 2 * step_mm - 1e-9
+        if (bracketed and self._hi - self._lo <= self.tol_mm) or self._probes > self.max_probes \
+                or (s2 and self._lo is None) or too_deep:
+            return self._finish(step_mm)
+        if not bracketed:
+            grow = self.tol_mm * 4 if self._delta == 0.0 else self._delta * 2
+            self._delta = min(grow, step_mm)
+            if self._lo is None:
+                self._delta = min(self._delta, self._z - (self._station_z - 2 * step_mm))
+            return self._probe(0.0, -self._delta if self._lo is None else self._delta)
+        return self._probe(0.0, 0.5 * (self._lo + self._hi) - self._z)
+
+    def _finish(self, step_mm: float) -> Move:
+        """Go back to the highest ON height found (if not there) and record the knot."""
+        target = self._lo if self._lo is not None else self._z
+        up = target - self._z
+        self._z = target
+        prev = self._knot_z[-1] if self._knot_z else target
+        self._knot_z.append(target)
+        self._need_forward = True
+        dz = target - prev
+        mode = "ascend" if dz > 0.25 * step_mm else "descend" if dz < -0.25 * step_mm else "flat"
+        return Move(mode, 0.0, up, record=True)
+
+
+ALGORITHMS: dict[str, type] = {"dual_sensor": DualSensorLogic, "edge_search": EdgeSearch}
 
 
 def make_algorithm(name: str) -> Algorithm:

@@ -71,6 +71,7 @@ class TeachSession:
         self.c_wo = workobject_frame(self.start_xy, self.yaw_deg)
         self.tool_t = tool_transform(tool.length_mm)
         self.p = trans(path.margin_mm, 0.0, self.approach_z_mm)  # P(0), the TCP in the path frame
+        self._p_knot = self.p.copy()  # P at the last knot (P(0) before the first)
         self.travel_mm = path.length_mm - 2.0 * path.margin_mm
         self.phase = "start"  # start -> approach -> follow -> done
         self.mode = "approach"
@@ -149,7 +150,7 @@ class TeachSession:
         out = []
         for sw, sid, site in zip(self.switches, self._sensor_ids, self._site_ids):
             start = self.data.site_xpos[site] * 1000.0
-            direction = -self.data.site_xmat[site].reshape(3, 3)[:, 2] * -1.0
+            direction = self.data.site_xmat[site].reshape(3, 3)[:, 2]  # the site's z axis looks down
             dist = float(self.data.sensordata[self.model.sensor_adr[sid]]) * 1000.0
             length = dist if 0.0 <= dist <= 2.0 * self.config.tool.sr_mm else sw.switch_mm
             out.append((start, start + direction * length, sw.state))
@@ -182,23 +183,27 @@ class TeachSession:
         if self.phase == "approach":
             if self.s1 or self.s2:  # already in range at the approach height
                 self.phase = "follow"
-                return self._record(np.eye(4), np.eye(4), "approach")
+                return self._record(t4(self.c_wo, self.p, np.eye(4), self.tool_t), "approach")
             d = drive_transform(0.0, -self.step_mm)
             t4m = self._execute(d)
             self._read_sensors()
             if self.s1 or self.s2:
                 self.phase = "follow"
-                return self._record(d, t4m, "approach")
+                return self._record(t4m, "approach")
             return None
         move = self.algorithm.next_move(self.s1, self.s2, self.step_mm)
-        if self.p[0, 3] + move.forward_mm > self.config.path.margin_mm + self.travel_mm + 1e-9:
+        if move.forward_mm > 0.0 and \
+                self.p[0, 3] + move.forward_mm > self.config.path.margin_mm + self.travel_mm + 1e-9:
             self.phase = "done"
             return None
         d = drive_transform(move.forward_mm, move.up_mm)
-        t4m = self._execute(d)
-        self._read_sensors()
+        if move.forward_mm != 0.0 or move.up_mm != 0.0:
+            t4m = self._execute(d)
+            self._read_sensors()
+        else:  # a knot recorded where the tool already is: no motion
+            t4m = t4(self.c_wo, self.p, d, self.tool_t)
         self.mode = move.mode
-        return self._record(d, t4m, move.mode)
+        return self._record(t4m, move.mode) if move.record else None
 
     def _execute(self, d: np.ndarray, initial: bool = False) -> np.ndarray:
         """Compose D onto P, check clearance, solve IK for T4 and move there under physics."""
@@ -278,7 +283,11 @@ class TeachSession:
             return None
         return (top - dist) * 1000.0
 
-    def _record(self, d: np.ndarray, t4m: np.ndarray, mode: str) -> dict[str, Any]:
+    def _record(self, t4m: np.ndarray, mode: str) -> dict[str, Any]:
+        # The knot's drive transform is the whole motion since the previous knot (one Table-1 move,
+        # or a search's forward step and probes): P(i+1) = P(i) D(i+1) holds between knots.
+        d = np.linalg.inv(self._p_knot) @ self.p
+        self._p_knot = self.p.copy()
         q = self.driver.joints()
         x, y, z, yaw = (float(v) for v in self.tcp_pose_mm())
         cmd = pose_of(self.c_wo @ self.p)

@@ -112,3 +112,33 @@ def test_bad_config_names_the_field():
         TeachConfig.from_dict({"tool": {"bogus": 1}})
     with pytest.raises(ConfigError, match="placement"):
         TeachConfig.from_dict({"placement": {"x_mm": 50.0}})
+
+
+def test_edge_search_beats_table1_with_the_same_two_sensors():
+    """Beyond the paper: searching sensor 1's switching height at each station (sim.algorithms.EdgeSearch)."""
+    for wid in ("ramp", "step", "sine"):
+        base = TeachSession(TeachConfig(workpiece_id=wid)).run()
+        cfg = TeachConfig.from_dict({"workpiece_id": wid, "algorithm": "edge_search", "path": {"max_steps": 2000}})
+        better = TeachSession(cfg).run()
+        assert better["fault"] is None
+        assert better["metrics"]["n"] == base["metrics"]["n"]
+        assert better["metrics"]["mse_mm2"] < base["metrics"]["mse_mm2"] / 2.5, wid
+    # and it stays clear of the paper's part with noisy, hysteretic sensors
+    for seed in range(3):
+        cfg = TeachConfig.from_dict({"algorithm": "edge_search", "seed": seed, "tool": {"preset": "inductive"},
+                                     "path": {"max_steps": 2000}})
+        assert TeachSession(cfg).run()["fault"] is None
+
+
+def test_knot_drive_transforms_compose_to_the_knots():
+    """Between knots P(i+1) = P(i) D(i+1) (Eq. 10), also when a knot takes several moves."""
+    for algorithm in ("dual_sensor", "edge_search"):
+        cfg = TeachConfig.from_dict({"algorithm": algorithm, "path": {"max_steps": 2000}})
+        s = TeachSession(cfg)
+        doc = s.run()
+        p = np.linalg.inv(s.c_wo) @ np.array(doc["knots"][0]["t4"]) @ s.tool_t  # P(0) from T4 (Eq. 9)
+        for k in doc["knots"][1:]:
+            p = p @ np.array(k["drive"])
+            direct = s.c_wo @ p
+            assert direct[0, 3] == pytest.approx(k["commanded"]["x_mm"], abs=1e-9)
+            assert direct[2, 3] == pytest.approx(k["commanded"]["z_mm"], abs=1e-9)

@@ -58,7 +58,8 @@ class SessionIn(BaseModel):
     placement: PlacementIn | None = None
     tool: ToolIn | None = None
     path: PathIn | None = None
-    algorithm: Literal["dual_sensor"] | None = None
+    algorithm: Literal["dual_sensor", "edge_search"] | None = Field(
+        None, description="dual_sensor: the paper's Table 1; edge_search: searches sensor 1's switching height at each station")
     speed: float = Field(1.0, ge=0, le=1000, description="real-time factor; 0 = as fast as possible")
     seed: int | None = Field(None, ge=0, le=2**32 - 1)
 
