@@ -20,14 +20,24 @@ def add_teach_parser(subparsers: argparse._SubParsersAction) -> None:
         description="Teach a contour on the simulated Cobra s600 under MuJoCo physics. Lengths in mm, "
                     "angles in degrees. Defaults reproduce the paper's run: semicircle R40, SDD 2.21 mm, "
                     "DX 10 mm, SR 15 mm, 80 mm, margin 0.5 mm, ideal sensors.")
+    add_run_arguments(p)
+    p.add_argument("--sdd-mm", type=float, default=_T.sdd_mm, help="sensing distance difference [mm], 1-5 (default 2.21)")
+    p.add_argument("--dx-mm", type=float, default=_T.dx_mm, help="sensor spacing along travel [mm] (default 10)")
+    p.add_argument("--out", type=Path, help="write the path document (JSON) here")
+    p.add_argument("--csv", type=Path, help="write one row per knot (CSV, units in the header) here")
+    p.add_argument("--plot", type=Path, help="write the paper's two plots (PNG) here")
+    p.add_argument("--quiet", action="store_true", help="no progress bar, no summary")
+    p.set_defaults(func=run_teach)
+
+
+def add_run_arguments(p: argparse.ArgumentParser) -> None:
+    """The options of a run except SDD, DX and the outputs (shared by `teach` and `study`)."""
     p.add_argument("--workpiece", default="semicircle",
                    help="built-in part (semicircle, ramp, step, sine) or a mesh file (.stl .obj .ply .glb, mm)")
     p.add_argument("--units", default="mm", choices=["mm", "m"], help="units of a mesh file (default mm)")
     p.add_argument("--part-x-mm", type=float, default=400.0, help="part centre x on the table [mm] (default 400)")
     p.add_argument("--part-y-mm", type=float, default=0.0, help="part centre y on the table [mm] (default 0)")
     p.add_argument("--part-yaw-deg", type=float, default=0.0, help="part rotation about Z [deg] (default 0)")
-    p.add_argument("--sdd-mm", type=float, default=_T.sdd_mm, help="sensing distance difference [mm], 1-5 (default 2.21)")
-    p.add_argument("--dx-mm", type=float, default=_T.dx_mm, help="sensor spacing along travel [mm] (default 10)")
     p.add_argument("--sr-mm", type=float, default=_T.sr_mm, help="sensor 1 sensing range [mm] (default 15)")
     p.add_argument("--preset", default=_T.preset, choices=["ideal", "inductive"], help="sensor model (default ideal)")
     p.add_argument("--start-x-mm", type=float, default=None, help="contour start x [mm] (default: the part's)")
@@ -45,11 +55,6 @@ def add_teach_parser(subparsers: argparse._SubParsersAction) -> None:
                    help="dual_sensor: the paper's Table 1 (default); edge_search: beyond the paper, searches "
                         "sensor 1's switching height at every station (about 4x the moves)")
     p.add_argument("--seed", type=int, default=0, help="random seed of the sensor noise (default 0)")
-    p.add_argument("--out", type=Path, help="write the path document (JSON) here")
-    p.add_argument("--csv", type=Path, help="write one row per knot (CSV, units in the header) here")
-    p.add_argument("--plot", type=Path, help="write the paper's two plots (PNG) here")
-    p.add_argument("--quiet", action="store_true", help="no progress bar, no summary")
-    p.set_defaults(func=run_teach)
 
 
 def config_from_args(args: argparse.Namespace) -> TeachConfig:
