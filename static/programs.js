@@ -299,9 +299,10 @@
     const d = s.deviation;
     if (d) {
       $("pb-deviation").hidden = false;
-      $("pb-max").textContent = num(d.max_mm, 3);
-      $("pb-rms").textContent = num(d.rms_mm, 3);
-      $("pb-path").textContent = num(d.path_max_mm, 3);
+      // 0.1 µm resolution: deviations are µm-scale (the arm settles to 1 µm), three decimals read 0.000.
+      $("pb-max").textContent = num(d.max_mm, 4);
+      $("pb-rms").textContent = num(d.rms_mm, 4);
+      $("pb-path").textContent = num(d.path_max_mm, 4);
     }
     if (s.state === "failed" || s.state === "stopped") say(`Playback ${s.state}${s.error ? ": " + s.error : ""}`, true);
   }
