@@ -26,6 +26,9 @@ def add_teach_parser(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--out", type=Path, help="write the path document (JSON) here")
     p.add_argument("--csv", type=Path, help="write one row per knot (CSV, units in the header) here")
     p.add_argument("--plot", type=Path, help="write the paper's two plots (PNG) here")
+    p.add_argument("--fit-tol-mm", type=float, default=None,
+                   help="fit straight lines and circular arcs to the knots within this rms [mm] (e.g. 0.2 with "
+                        "--algorithm edge_search); printed and stored as \"fit\" in the path document")
     p.add_argument("--quiet", action="store_true", help="no progress bar, no summary")
     p.set_defaults(func=run_teach)
 
@@ -156,6 +159,13 @@ def run_teach(args: argparse.Namespace) -> int:
     if bar:
         bar.close()
     doc = session.document()
+    if args.fit_tol_mm is not None:
+        from sim.arcs import fit_primitives
+
+        follow = [k for k in doc["knots"] if k["mode"] != "approach"]
+        doc["fit"] = {"tol_mm": args.fit_tol_mm,
+                      "primitives": fit_primitives([k["s_mm"] for k in follow],
+                                                   [k["surface_z_mm"] for k in follow], tol_mm=args.fit_tol_mm)}
     for path, payload in ((args.out, lambda: to_json(doc)), (args.csv, lambda: to_csv(doc))):
         if path is not None:
             path.parent.mkdir(parents=True, exist_ok=True)
@@ -165,4 +175,8 @@ def run_teach(args: argparse.Namespace) -> int:
         args.plot.write_bytes(plot_png(doc, session.truth_along_path_mm))
     if not args.quiet:
         print(summary_table(doc))
+        for prim in (doc.get("fit") or {}).get("primitives", []):
+            what = (f"arc  R {prim['radius_mm']:7.2f} mm" if prim["kind"] == "arc"
+                    else f"line {prim['slope_deg']:7.2f} deg")
+            print(f"fit: {what}  s {prim['s_from_mm']:6.2f} .. {prim['s_to_mm']:6.2f} mm  rms {prim['rms_mm']:.3f} mm")
     return 1 if doc.get("fault") else 0
