@@ -40,7 +40,8 @@ async function api(method, url, body) {
 
 function describeStatus(code) {
   return {
-    404: "Not found", 409: "Not possible now", 422: "Invalid parameter",
+    404: "Not found", 409: "Not possible now", 410: "Deleted", 413: "Too large", 415: "Unsupported file",
+    422: "Invalid parameter",
     429: "Too many sessions", 500: "Server error",
   }[code] || `Error ${code}`;
 }
@@ -71,8 +72,16 @@ function buildRequest() {
   const y = numberField("start_y_mm", "Path start y");
   if ((x === undefined) !== (y === undefined)) throw new ApiError("Path start: give both x and y, or leave both empty");
   if (x !== undefined) body.path.start_mm = [x, y];
-  put(body.path, "yaw_deg", numberField("yaw_deg", "Path yaw"));
-  put(body.path, "length_mm", numberField("length_mm", "Path length"));
+  // An end point (typed, or picked in the viewer) sets the direction and the length: see parts.js.
+  const ex = numberField("end_x_mm", "Path end x");
+  const ey = numberField("end_y_mm", "Path end y");
+  if ((ex === undefined) !== (ey === undefined)) throw new ApiError("Path end: give both x and y, or leave both empty");
+  if (ex !== undefined) {
+    body.path.end_mm = [ex, ey];
+  } else {
+    put(body.path, "yaw_deg", numberField("yaw_deg", "Path yaw"));
+    put(body.path, "length_mm", numberField("length_mm", "Path length"));
+  }
   put(body.path, "margin_mm", numberField("margin_mm", "Path margin"));
   put(body, "speed", numberField("speed", "Speed"));
   put(body, "seed", numberField("seed", "Seed"));

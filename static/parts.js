@@ -1,0 +1,243 @@
+// Contour Teach parts: upload (with progress), the list of parts, preview in the viewer, and the line picked by two clicks.
+"use strict";
+
+let pickWanted = 0;      // clicks still to take from the viewer (2 = start, 1 = end)
+let pickAfter = 0;       // newest pick already used
+let pickTimer = null;
+let previewTimer = null;
+
+// --- the list -----------------------------------------------------------------------------------
+
+async function loadParts(selectId) {
+  workpieces = await api("GET", "/api/workpieces");
+  const sel = $("workpiece_id");
+  const keep = selectId || sel.value;
+  sel.replaceChildren(...workpieces.map((w) => {
+    const o = document.createElement("option");
+    o.value = w.id;
+    o.textContent = w.kind === "upload" ? `${w.name} (uploaded)` : w.name;
+    return o;
+  }));
+  if (workpieces.some((w) => w.id === keep)) sel.value = keep;
+  renderParts();
+  updatePlaceholders();
+}
+
+function size(w) {
+  const [lo, hi] = w.bounds_mm;
+  return `${(hi[0] - lo[0]).toFixed(0)}×${(hi[1] - lo[1]).toFixed(0)}×${(hi[2] - lo[2]).toFixed(0)} mm`;
+}
+
+function renderParts() {
+  const chosen = $("workpiece_id").value;
+  $("part-list").querySelector("tbody").replaceChildren(...workpieces.map((w) => {
+    const tr = document.createElement("tr");
+    tr.dataset.id = w.id;
+    if (w.id === chosen) tr.className = "current";
+    const name = document.createElement("td");
+    name.textContent = w.name;
+    name.title = w.id;
+    const dims = document.createElement("td");
+    dims.textContent = size(w);
+    dims.className = "dims";
+    const act = document.createElement("td");
+    const use = document.createElement("button");
+    use.type = "button";
+    use.textContent = "teach on";
+    use.className = "choose";
+    use.onclick = () => choose(w.id);
+    act.append(use);
+    if (w.kind === "upload") {
+      const del = document.createElement("button");
+      del.type = "button";
+      del.textContent = "delete";
+      del.className = "delete";
+      del.onclick = () => removePart(w);
+      act.append(" ", del);
+    }
+    tr.append(name, dims, act);
+    return tr;
+  }));
+}
+
+async function choose(id) {
+  $("workpiece_id").value = id;
+  onPartChanged();
+}
+
+function onPartChanged() {
+  const w = workpieces.find((p) => p.id === $("workpiece_id").value);
+  // A new part: its own line (empty start/end/yaw) and, for an upload, its own length.
+  ["start_x_mm", "start_y_mm", "end_x_mm", "end_y_mm", "yaw_deg"].forEach((id) => { $(id).value = ""; });
+  if (w && w.kind === "upload") $("length_mm").value = w.length_mm.toFixed(1);
+  renderParts();
+  updatePlaceholders();
+  preview();
+}
+
+async function removePart(w) {
+  showError("");
+  try {
+    const out = await api("DELETE", `/api/workpieces/${w.id}`);
+    const kept = out.programs_kept ? ` ${out.programs_kept} program(s) taught on it are kept.` : "";
+    $("upload-status").textContent = `Deleted ${out.name}.${kept}`;
+    const wasChosen = $("workpiece_id").value === w.id;
+    await loadParts(wasChosen ? "semicircle" : undefined);
+    if (wasChosen) onPartChanged();
+  } catch (e) {
+    showError(e.message);
+  }
+}
+
+// --- preview ------------------------------------------------------------------------------------
+
+function point(xId, yId) {
+  const x = $(xId).value, y = $(yId).value;
+  if (x === "" || y === "" || !Number.isFinite(Number(x)) || !Number.isFinite(Number(y))) return undefined;
+  return [Number(x), Number(y)];
+}
+
+async function preview() {
+  const id = $("workpiece_id").value;
+  if (!id) return;
+  const body = {};
+  const start = point("start_x_mm", "start_y_mm"), end = point("end_x_mm", "end_y_mm");
+  if (start) body.start_mm = start;
+  if (end) body.end_mm = end;
+  try {
+    await api("POST", `/api/workpieces/${id}/preview`, body);
+  } catch (e) {
+    showError(e.message);
+  }
+}
+
+function previewSoon() {
+  clearTimeout(previewTimer);
+  previewTimer = setTimeout(preview, 300);
+}
+
+// --- upload -------------------------------------------------------------------------------------
+
+function upload() {
+  showError("");
+  const file = $("upload-file").files[0];
+  if (!file) { showError("Upload: choose a mesh file first (STL, OBJ, PLY or GLB)."); return; }
+  const form = new FormData();
+  form.append("file", file, file.name);
+  const name = $("upload-name").value.trim();
+  if (name) form.append("name", name);
+  form.append("units", $("upload-units").value);
+  ["x_mm", "y_mm", "yaw_deg"].forEach((f) => form.append(f, $(`upload-${f}`).value));
+  const bar = $("upload-progress"), status = $("upload-status");
+  bar.hidden = false;
+  bar.value = 0;
+  status.textContent = `Uploading ${file.name} (${(file.size / 1e6).toFixed(1)} MB)…`;
+  $("btn-upload").disabled = true;
+  // XMLHttpRequest, not fetch: only it reports upload progress.
+  const xhr = new XMLHttpRequest();
+  xhr.open("POST", "/api/workpieces");
+  xhr.upload.onprogress = (e) => { if (e.lengthComputable) bar.value = e.loaded / e.total; };
+  xhr.upload.onload = () => { status.textContent = "Checking the mesh…"; };
+  xhr.onerror = () => {
+    $("btn-upload").disabled = false;
+    bar.hidden = true;
+    status.textContent = "";
+    showError("Upload: the server did not answer. Is contour-teach serve running?");
+  };
+  xhr.onload = async () => {
+    $("btn-upload").disabled = false;
+    bar.value = 1;
+    let data = null;
+    try { data = JSON.parse(xhr.responseText); } catch (_) { /* not JSON */ }
+    if (xhr.status !== 201) {
+      bar.hidden = true;
+      status.textContent = "";
+      const detail = data && typeof data.detail === "string" ? data.detail : xhr.statusText;
+      showError(`Upload refused — ${describeStatus(xhr.status)}: ${detail}`);
+      return;
+    }
+    const warn = data.warnings && data.warnings.length ? ` Warnings: ${data.warnings.join("; ")}.` : "";
+    status.textContent = `Uploaded ${data.name}: ${data.faces.toLocaleString()} faces.${warn}`;
+    try {
+      await loadParts(data.id);
+      onPartChanged();
+    } catch (e) {
+      showError(e.message);
+    }
+  };
+  xhr.send(form);
+}
+
+// --- picking the line in the viewer -------------------------------------------------------------
+
+async function startPicking() {
+  showError("");
+  try {
+    pickAfter = (await api("GET", "/api/viewer/picks?after=0")).last;
+  } catch (e) {
+    showError(e.message);
+    return;
+  }
+  pickWanted = 2;
+  await preview();
+  $("pick-status").textContent = "Click the start point on the part in the viewer…";
+  $("btn-pick").disabled = true;
+  clearInterval(pickTimer);
+  pickTimer = setInterval(pollPicks, 250);
+}
+
+let pickPolling = false;
+
+async function pollPicks() {
+  // One poll at a time: two in flight would both hand out the same click (start = end).
+  if (pickPolling) return;
+  pickPolling = true;
+  let got;
+  try {
+    got = await api("GET", `/api/viewer/picks?after=${pickAfter}`);
+  } catch (e) {
+    return; // the next poll tries again
+  } finally {
+    pickPolling = false;
+  }
+  if (pickWanted === 0) return;
+  const mine = got.items.filter((p) => p.workpiece_id === $("workpiece_id").value);
+  pickAfter = got.last;
+  for (const p of mine) {
+    if (pickWanted === 2) {
+      $("start_x_mm").value = p.x_mm.toFixed(1);
+      $("start_y_mm").value = p.y_mm.toFixed(1);
+      $("end_x_mm").value = "";
+      $("end_y_mm").value = "";
+      pickWanted = 1;
+      $("pick-status").textContent = "…now click the end point.";
+    } else if (pickWanted === 1) {
+      $("end_x_mm").value = p.x_mm.toFixed(1);
+      $("end_y_mm").value = p.y_mm.toFixed(1);
+      $("yaw_deg").value = "";
+      pickWanted = 0;
+    }
+  }
+  if (pickWanted === 0) {
+    clearInterval(pickTimer);
+    pickTimer = null;
+    $("btn-pick").disabled = false;
+    $("pick-status").textContent = "Line picked: start → end (yaw and length follow from them).";
+    preview();
+  }
+}
+
+function initParts() {
+  $("btn-upload").onclick = upload;
+  $("btn-pick").onclick = startPicking;
+  $("workpiece_id").addEventListener("change", onPartChanged);
+  ["start_x_mm", "start_y_mm", "end_x_mm", "end_y_mm"].forEach((id) => $(id).addEventListener("input", previewSoon));
+  // app.js fills the select at start; the list and the kinds come from here once it has.
+  const wait = setInterval(() => {
+    if (document.body.dataset.ready !== "1") return;
+    clearInterval(wait);
+    loadParts().then(() => { document.body.dataset.parts = "1"; }).catch((e) => showError(e.message));
+  }, 50);
+}
+
+initParts();
