@@ -169,6 +169,38 @@ def trimesh_ray_speed(data: bytes) -> str:
     return "\n".join(lines)
 
 
+def http_upload(data: bytes) -> dict:
+    """The same STL through the app (TestClient): POST /api/workpieces, then a session until its engine is built [s]."""
+    import tempfile as _tf
+
+    from fastapi.testclient import TestClient
+
+    from app.main import create_app
+    from app.settings import Settings
+
+    out = {}
+    with _tf.TemporaryDirectory() as tmp, TestClient(create_app(Settings(data_dir=tmp))) as c:
+        best = None
+        for _ in range(REPEATS):
+            t0 = time.perf_counter()
+            r = c.post("/api/workpieces", files={"file": ("part.stl", data)}, data={"x_mm": "350", "yaw_deg": "30"})
+            dt = time.perf_counter() - t0
+            assert r.status_code == 201, r.text
+            best = dt if best is None or dt < best else best
+            wid = r.json()["id"]
+        out["POST /api/workpieces (201)"] = best
+        t1 = time.perf_counter()
+        sid = c.post("/api/sessions", json={"workpiece_id": wid, "speed": 0}).json()["id"]
+        c.post(f"/api/sessions/{sid}/start")
+        managed = c.app.state.sessions.get(sid)
+        while managed.engine is None and managed.state in ("created", "running"):
+            time.sleep(0.005)
+        out["session create + start until the engine is built"] = time.perf_counter() - t1
+        out["total (upload to ready-to-teach)"] = best + out["session create + start until the engine is built"]
+        c.post(f"/api/sessions/{sid}/stop")
+    return out
+
+
 def main() -> None:
     t0 = time.perf_counter()
     data = make_stl_bytes()
@@ -195,6 +227,12 @@ def main() -> None:
     for k, s in compile_comparison(data).items():
         print(f"  {k:<44s} {s:6.3f} s")
     print(trimesh_ray_speed(data))
+    print(f"through the HTTP API (TestClient, multipart, best of {REPEATS} uploads):")
+    http = http_upload(data)
+    for k, s in http.items():
+        print(f"  {k:<52s} {s:6.3f} s")
+    total = http["total (upload to ready-to-teach)"]
+    print(f"  ratio to the {TARGET_S:.0f} s target: {total / TARGET_S:.2f} ({'OK' if total <= TARGET_S else 'OVER'})")
 
 
 if __name__ == "__main__":
