@@ -11,7 +11,7 @@ from sim.config import TeachConfig
 from sim.metrics import tracking_metrics
 from sim.playback import PLAYBACK_MODES, PlaybackSession
 from sim.robot import SENSOR_SITES
-from sim.workpieces import builtin_ids, make_builtin
+from sim.workpieces import make_builtin
 
 PLAYBACK_FORMAT = "contour-teach/playback@1"
 
@@ -20,20 +20,28 @@ class PlaybackRefused(ValueError):
     """A program that cannot be played back here (API: 422); the message says why."""
 
 
-def playback_document(doc: dict[str, Any], workpiece_ids: list[str]) -> tuple[dict[str, Any], TeachConfig]:
-    """The document with its part spelled out (id and placement) and its teaching parameters, checked."""
+def playback_document(doc: dict[str, Any], lookup: Callable[[str], Any]) -> tuple[dict[str, Any], TeachConfig, Any]:
+    """The document with its part spelled out (id and placement), its teaching parameters checked, and
+    the part to play it on: a built-in placed as taught, or the uploaded part from the catalogue."""
     params = dict(doc.get("params") or {})
     wp = doc.get("workpiece") or {}
     wid = wp.get("id") or params.get("workpiece_id") or "semicircle"
-    if wid not in workpiece_ids:
-        raise PlaybackRefused(f"the program was taught on workpiece {wid!r}; playback needs one of the "
-                              f"built-in parts {workpiece_ids}")
+    known = lookup(wid)
+    if known is None:
+        raise PlaybackRefused(f"the program was taught on workpiece {wid!r}, which is not here (deleted, or "
+                              "from another installation); upload the part again and teach it, or export "
+                              "this program's knots")
     placement = wp.get("placement") or params.get("placement") or {}
     params.update(workpiece_id=wid, placement=placement)
     config = TeachConfig.from_dict(params)  # ConfigError (422) names a bad field
     p = config.placement
-    placed = {**wp, "id": wid, "placement": {"x_mm": p.x_mm, "y_mm": p.y_mm, "yaw_deg": p.yaw_deg}}
-    return {**doc, "workpiece": placed}, config
+    if getattr(known, "kind", "builtin") == "upload":
+        workpiece = known  # placed at upload, like when it was taught
+        placed = {**wp, "id": wid}
+    else:
+        workpiece = make_builtin(wid, p)
+        placed = {**wp, "id": wid, "placement": {"x_mm": p.x_mm, "y_mm": p.y_mm, "yaw_deg": p.yaw_deg}}
+    return {**doc, "workpiece": placed}, config, workpiece
 
 
 class ViewedPlayback(PlaybackSession):
@@ -45,8 +53,9 @@ class ViewedPlayback(PlaybackSession):
     """
 
     def __init__(self, doc: dict[str, Any], config: TeachConfig, mode: str, speed_pct: float,
-                 on_frame: Callable[[Any], None] | None = None):
-        super().__init__(doc, mode=mode, speed_pct=speed_pct, on_frame=on_frame, physics=config.physics)
+                 on_frame: Callable[[Any], None] | None = None, workpiece: Any = None):
+        super().__init__(doc, workpiece=workpiece, mode=mode, speed_pct=speed_pct, on_frame=on_frame,
+                         physics=config.physics)
         path = config.path
         self.start_xy = tuple(path.start_mm) if path.start_mm is not None else self.workpiece.contour_start_mm
         self.yaw_deg = path.yaw_deg if path.yaw_deg is not None else self.workpiece.yaw_deg
@@ -112,14 +121,11 @@ def start_playback(manager: Any, program_id: str, doc: dict[str, Any], mode: str
         raise PlaybackRefused(f"mode must be one of {PLAYBACK_MODES}, not {mode!r}")
     if not doc.get("knots"):
         raise PlaybackRefused("the program has no knots to play back")
-    # Built-in parts only, even if the manager learns uploaded ones: sim.playback rebuilds the part
-    # from the document with make_builtin (an uploaded mesh is not in the document).
-    played_doc, config = playback_document(doc, [w for w in manager.workpiece_ids if w in builtin_ids()])
-    workpiece = make_builtin(config.workpiece_id, config.placement)  # for the viewer before the run starts
+    played_doc, config, workpiece = playback_document(doc, manager.lookup_workpiece)
     params = {"program_id": program_id, "mode": mode, "speed_pct": speed_pct}
 
     def engine_factory(on_frame: Callable[[Any], None]) -> ViewedPlayback:
-        return ViewedPlayback(played_doc, config, mode, speed_pct, on_frame=on_frame)
+        return ViewedPlayback(played_doc, config, mode, speed_pct, on_frame=on_frame, workpiece=workpiece)
 
     session = manager.add(params, config, workpiece, speed, kind="playback", engine_factory=engine_factory)
     return manager.start(session.id)

@@ -327,6 +327,12 @@ class SessionManager:
         self._sessions: dict[str, ManagedSession] = {}
         self._lock = threading.Lock()
 
+    def lookup_workpiece(self, wid: str) -> Any:
+        """The catalogue's part for an id (built-in or upload), or None if there is none."""
+        if self._workpiece_lookup is not None:
+            return self._workpiece_lookup(wid)
+        return make_builtin(wid) if wid in self.workpiece_ids else None
+
     def create(self, params: dict[str, Any], speed: float) -> ManagedSession:
         """Validate through the engine (ConfigError propagates) and register a created session."""
         # First pass without the end point (not an engine field): checks the placement of a built-in.

@@ -308,6 +308,14 @@ def test_delete_keeps_programs_and_refuses_while_a_session_is_live(client):
     done = teach(client, workpiece_id=up["id"])
     program = client.post("/api/programs", json={"session_id": done["id"]})
     assert program.status_code == 201, program.text
+    pid = program.json()["id"]
+    # a program taught on an uploaded part plays back on that part
+    r = client.post(f"/api/programs/{pid}/playback", json={"speed": 0})
+    assert r.status_code == 201, r.text
+    played = wait_done(client, r.json()["id"])
+    assert played["state"] == "done", played["error"]
+    assert played["deviation"]["max_mm"] <= 0.1
+    assert played["workpiece_id"] == up["id"]
     live = client.post("/api/sessions", json={"workpiece_id": up["id"]}).json()
     r = client.delete(f"/api/workpieces/{up['id']}")
     assert r.status_code == 409 and live["id"][:8] in r.json()["detail"]
@@ -317,6 +325,10 @@ def test_delete_keeps_programs_and_refuses_while_a_session_is_live(client):
     kept = client.get(f"/api/programs/{program.json()['id']}")
     assert kept.status_code == 200 and kept.json()["workpiece"]["id"] == up["id"]
     assert len(kept.json()["knots"]) == len(done["knots"])
+    # once the part is gone, playback says so (the knots can still be exported)
+    r = client.post(f"/api/programs/{pid}/playback", json={"speed": 0})
+    assert r.status_code == 422 and "not here" in r.json()["detail"]
+    assert client.get(f"/api/programs/{pid}/export?format=vplus").status_code == 200
 
 
 def test_preview_and_picks(client):
