@@ -58,6 +58,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         app.state.defaults = _as_dict(TeachConfig.from_dict({}))
         viewer = Viewer(port=cfg.viser_port)
         app.state.viewer = viewer
+        # A first visitor sees the arm at home over the paper's part, not an empty scene.
+        viewer.preview(app.state.workpieces["semicircle"])
         app.state.sessions = SessionManager(
             max_sessions=cfg.max_sessions,
             workpiece_ids=list(app.state.workpieces),

@@ -31,7 +31,7 @@ import trimesh
 import viser
 
 from app.geometry import line_of, ray_mesh_hit_mm, true_contour_mm
-from sim.robot import GROUP_TABLE, TCP_SITE
+from sim.robot import GROUP_TABLE, TCP_SITE, build_scene, home_data
 
 log = logging.getLogger(__name__)
 
@@ -47,6 +47,11 @@ _PICK_COLOR = (220, 30, 200)
 _MAX_PICKS = 100  # clicks kept for GET /api/viewer/picks
 # sim.robot's groups: 0 robot visual, 1 robot collision, 2 table, 3 workpiece (drawn from its trimesh).
 _VISUAL_GROUPS = (0, GROUP_TABLE)
+# The initial camera [m, rad]: the whole arm with the part (built-ins at x = 400 mm) in front of it.
+# A narrow lens from further away: viser's default 75 deg makes the near arm loom over the part.
+CAMERA_POSITION_M = (1.05, -0.78, 0.62)
+CAMERA_LOOK_AT_M = (0.30, 0.02, 0.12)
+CAMERA_FOV_RAD = 0.7  # ~40 deg
 
 
 # --- pure conversion (no server) ----------------------------------------------------------------
@@ -207,16 +212,15 @@ class Viewer:
         self.busy_s = 0.0  # wall time spent inside push_frame, for bench/viewer.py
         self.frame_costs_s: deque[float] = deque(maxlen=20_000)
         self._build_static()
+        self._show_home_arm()
 
     # static scene: table, lights, beams, knots, trace, true contour, TCP frame
     def _build_static(self) -> None:
         scene = self.server.scene
         scene.set_up_direction("+z")
-        # Framed on the part (built-ins sit at x = 400 mm) with the arm in view behind it.
-        # A narrow lens from further away: viser's default 75 deg makes the near arm loom over the part.
-        self.server.initial_camera.fov = 0.7  # [rad], ~40 deg
-        self.server.initial_camera.position = (0.78, -0.50, 0.36)
-        self.server.initial_camera.look_at = (0.40, 0.0, 0.04)
+        self.server.initial_camera.fov = CAMERA_FOV_RAD
+        self.server.initial_camera.position = CAMERA_POSITION_M
+        self.server.initial_camera.look_at = CAMERA_LOOK_AT_M
         # The page owns every control; keep viser's own panel out of the way.
         self.server.gui.configure_theme(show_logo=False, show_share_button=False)
         self.server.gui.main_panel.minimize()
@@ -235,6 +239,18 @@ class Viewer:
             "/picks", np.zeros((1, 3), np.float32), _PICK_COLOR, point_size=0.006,
             point_shape="circle", precision="float32", visible=False,
         )
+
+    def _show_home_arm(self) -> None:
+        """Before any session the page shows the arm at its home keyframe, not an empty table."""
+        model = build_scene()
+        data = home_data(model)
+        with self._lock, self.server.atomic():
+            self._build_arm(model)
+            for body_id, node in self._body_nodes:
+                node.position = data.xpos[body_id]
+                node.wxyz = data.xquat[body_id]
+            if self._tcp_site is not None:
+                self.tcp.position = data.site_xpos[self._tcp_site]
 
     def _build_arm(self, model: mujoco.MjModel) -> None:
         signature = model_signature(model)

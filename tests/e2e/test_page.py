@@ -58,7 +58,11 @@ def base_url(tmp_path_factory):
 @pytest.fixture(scope="module")
 def browser():
     if not os.path.exists(CHROMIUM):
-        pytest.skip(f"no Chromium at {CHROMIUM} (scripts/ensure-chromium installs it)")
+        # In CI a missing browser is a failure, never a skip counted as a pass.
+        message = f"no Chromium at {CHROMIUM} (scripts/ensure-chromium installs it)"
+        if os.environ.get("CI"):
+            pytest.fail(message)
+        pytest.skip(message)
     from playwright.sync_api import sync_playwright
 
     with sync_playwright() as p:

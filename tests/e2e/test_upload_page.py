@@ -11,6 +11,7 @@ import httpx
 import numpy as np
 import pytest
 
+from app.viewer import CAMERA_FOV_RAD, CAMERA_LOOK_AT_M, CAMERA_POSITION_M
 from sim.workpieces import extrude_profile
 # The same real server and browser as the page test (module-scoped there, so this module gets its own).
 from tests.e2e.test_page import base_url, browser  # noqa: F401  (pytest fixtures)
@@ -116,15 +117,15 @@ def test_refused_upload_is_shown_in_words(base_url, browser, pages):
 
 def _screen_of(point_m, box) -> tuple[float, float]:
     """Where the viewer's initial camera (app/viewer.py) draws a world point [m], in page pixels."""
-    eye = np.array([0.78, -0.50, 0.36])
-    target = np.array([0.40, 0.0, 0.04])
+    eye = np.array(CAMERA_POSITION_M)
+    target = np.array(CAMERA_LOOK_AT_M)
     fwd = (target - eye) / np.linalg.norm(target - eye)
     right = np.cross(fwd, [0.0, 0.0, 1.0])
     right /= np.linalg.norm(right)
     up = np.cross(right, fwd)
     rel = np.asarray(point_m) - eye
     depth = rel @ fwd
-    f = 1.0 / math.tan(0.7 / 2)  # vertical field of view 0.7 rad
+    f = 1.0 / math.tan(CAMERA_FOV_RAD / 2)  # vertical field of view
     aspect = box["width"] / box["height"]
     sx = (rel @ right) / depth * f / aspect
     sy = (rel @ up) / depth * f
