@@ -62,6 +62,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         viewer.preview(app.state.workpieces["semicircle"])
         app.state.sessions = SessionManager(
             max_sessions=cfg.max_sessions,
+            keep_finished=cfg.keep_finished_sessions,
             workpiece_ids=list(app.state.workpieces),
             frame_sink=viewer.push_frame,
             frame_hz=cfg.viewer_hz,

@@ -316,8 +316,10 @@ class SessionManager:
         frame_hz: float = 30.0,
         on_start: Callable[[ManagedSession], None] | None = None,
         workpiece_lookup: Callable[[str], Any] | None = None,
+        keep_finished: int = 50,
     ):
         self.max_sessions = max_sessions
+        self.keep_finished = keep_finished
         self.workpiece_ids = list(workpiece_ids)
         self._frame_sink = frame_sink
         self._frame_period_s = 1.0 / frame_hz
@@ -367,7 +369,17 @@ class SessionManager:
                 self._frame_sink, self._frame_period_s, kind=kind, engine_factory=engine_factory,
             )
             self._sessions[session.id] = session
+            self._forget_old_finished()
         return session
+
+    def _forget_old_finished(self) -> None:
+        """Keep the newest `keep_finished` finished sessions: each holds a MuJoCo model and its data.
+
+        Their knots live on in saved programs; a forgotten id answers 404 like a deleted one."""
+        finished = sorted((s for s in self._sessions.values() if s.state in TERMINAL_STATES),
+                          key=lambda s: s.created_at)
+        for old in finished[: max(0, len(finished) - self.keep_finished)]:
+            del self._sessions[old.id]
 
     def get(self, session_id: str) -> ManagedSession:
         session = self._sessions.get(session_id)

@@ -16,6 +16,8 @@ class Settings(BaseSettings):
     port: int = Field(8000, ge=0, le=65535)
     # Cap on sessions that hold a worker (created, running or paused); past it POST /api/sessions → 429.
     max_sessions: int = Field(4, ge=1, le=64)
+    # Finished sessions kept in memory (each holds a MuJoCo model); older ones are forgotten (404).
+    keep_finished_sessions: int = Field(50, ge=1, le=10_000)
     # Loopback port of the embedded viser server; 0 lets the OS pick a free one.
     viser_port: int = Field(0, ge=0, le=65535)
     # Rate of pose updates pushed to the viewer while a session runs [Hz].

@@ -219,3 +219,20 @@ def test_health_stays_fast_while_sessions_run(client):
     assert worst < 0.25
     for sid in ids:
         client.post(f"/api/sessions/{sid}/stop")
+
+
+def test_old_finished_sessions_are_forgotten_past_the_keep_limit():
+    from app.session_manager import SessionManager
+
+    manager = SessionManager(max_sessions=2, workpiece_ids=["semicircle"], keep_finished=2)
+    ids = []
+    for _ in range(4):
+        s = manager.create({"path": {"length_mm": 5.0, "margin_mm": 0.5}}, speed=0)
+        manager.start(s.id)
+        s.join(30)
+        assert s.state == "done"
+        ids.append(s.id)
+    manager.create({}, speed=0)  # registering a new one forgets the oldest finished beyond 2
+    kept = [s.id for s in manager.list()]
+    assert ids[0] not in kept and ids[1] not in kept
+    assert ids[2] in kept and ids[3] in kept
