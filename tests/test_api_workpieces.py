@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import io
 import struct
-import time
 import zipfile
 from types import SimpleNamespace
 
@@ -20,6 +19,7 @@ from app.main import create_app
 from app.settings import Settings
 from sim.user_mesh import FILE_TYPES
 from sim.workpieces import extrude_profile, make_builtin
+from tests.api_helpers import teach, wait_done
 
 GROOVE_DEPTH_MM = 10.0
 
@@ -43,26 +43,6 @@ def groove_block() -> trimesh.Trimesh:
 def post(client, data: bytes, filename: str = "part.stl", **fields):
     return client.post("/api/workpieces", files={"file": (filename, data, "application/octet-stream")},
                        data={k: str(v) for k, v in fields.items()})
-
-
-def wait_done(client, sid, timeout_s=60.0):
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        d = client.get(f"/api/sessions/{sid}").json()
-        if d["state"] in ("done", "failed", "stopped"):
-            return d
-        time.sleep(0.05)
-    raise AssertionError(f"session {sid} did not finish")
-
-
-def teach(client, **body):
-    r = client.post("/api/sessions", json={"speed": 0, **body})
-    assert r.status_code == 201, r.text
-    sid = r.json()["id"]
-    assert client.post(f"/api/sessions/{sid}/start").status_code == 200
-    d = wait_done(client, sid)
-    assert d["state"] == "done", d["error"]
-    return d
 
 
 @pytest.fixture

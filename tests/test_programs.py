@@ -8,7 +8,6 @@ import json
 import math
 import re
 import sqlite3
-import time
 
 import pytest
 from fastapi.testclient import TestClient
@@ -19,30 +18,13 @@ from app.documents import DocumentError, check_document
 from app.main import create_app
 from app.settings import Settings
 from app.store import DB_FILE, SCHEMA_VERSION, Store
+from tests.api_helpers import teach, wait_done
 
 
 @pytest.fixture
 def client(tmp_path):
     with TestClient(create_app(Settings(data_dir=tmp_path))) as c:
         yield c
-
-
-def wait_done(client, sid, timeout_s=30.0):
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        d = client.get(f"/api/sessions/{sid}").json()
-        if d["state"] in ("done", "failed", "stopped"):
-            return d
-        time.sleep(0.02)
-    raise AssertionError(f"session {sid} never finished; last {d['state']}")
-
-
-def teach(client, **body):
-    sid = client.post("/api/sessions", json={"speed": 0, **body}).json()["id"]
-    assert client.post(f"/api/sessions/{sid}/start").status_code == 200
-    done = wait_done(client, sid)
-    assert done["state"] == "done", done["error"]
-    return done
 
 
 def save(client, sid, name=None):
