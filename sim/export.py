@@ -59,6 +59,12 @@ def vplus_name(name: str) -> str:
     return cleaned[:15]
 
 
+def _fixed(v: float, digits: int = 3) -> str:
+    """A number for the controller: fixed decimals, and never "-0.000" for a value that rounds to zero."""
+    r = round(float(v), digits)
+    return f"{(r if r != 0 else 0.0):.{digits}f}"
+
+
 def to_vplus(doc: dict[str, Any], program: str = "contour", speed_pct: float = 20.0,
              appro_mm: float = 50.0) -> str:
     """A V+ program: the knots as TRANS locations, SPEED, APPRO, a MOVES loop and DEPART (GUIDE §7).
@@ -78,8 +84,8 @@ def to_vplus(doc: dict[str, Any], program: str = "contour", speed_pct: float = 2
         f"    SPEED {speed_pct:g} ALWAYS",
     ]
     for idx, k in enumerate(knots, start=1):
-        lines.append(f"    SET kp[{idx}] = TRANS({k['x_mm']:.3f}, {k['y_mm']:.3f}, {k['z_mm']:.3f}, "
-                     f"{k['yaw_deg']:.3f}, 180, 0)")
+        x, y, z, yaw = (_fixed(k[f]) for f in ("x_mm", "y_mm", "z_mm", "yaw_deg"))
+        lines.append(f"    SET kp[{idx}] = TRANS({x}, {y}, {z}, {yaw}, 180, 0)")
     lines += [
         f"    APPRO kp[1], {appro_mm:g}",
         f"    FOR i = 1 TO {n}",
