@@ -85,6 +85,7 @@ function buildRequest() {
   put(body.path, "margin_mm", numberField("margin_mm", "Path margin"));
   put(body, "speed", numberField("speed", "Speed"));
   put(body, "seed", numberField("seed", "Seed"));
+  body.algorithm = $("algorithm").value;
   return body;
 }
 
@@ -97,6 +98,7 @@ function fillDefaults(defaults) {
   $("length_mm").value = p.length_mm ?? "";
   $("margin_mm").value = p.margin_mm ?? "";
   $("seed").value = defaults.seed ?? 0;
+  if (defaults.algorithm) $("algorithm").value = defaults.algorithm;
   if (defaults.workpiece_id) $("workpiece_id").value = defaults.workpiece_id;
   updatePlaceholders();
 }
