@@ -1,4 +1,4 @@
-"""The `contour-teach` console script: `teach` (headless run), `serve` (the web app), `export` (JSON, CSV, V+), `study` (SDD x DX)."""
+"""The `contour-teach` console script: `teach` (headless run), `serve` (the web app), `export` (JSON, CSV, V+), `study` (SDD x DX), `scan` (a surface)."""
 
 from __future__ import annotations
 
@@ -7,6 +7,7 @@ import sys
 from pathlib import Path
 
 from app.cli_export import add_export_parser
+from app.cli_scan import add_scan_parser
 from app.cli_study import add_study_parser
 from app.cli_teach import add_teach_parser
 
@@ -51,6 +52,7 @@ def build_parser() -> argparse.ArgumentParser:
     add_serve_parser(subparsers)
     add_export_parser(subparsers)
     add_study_parser(subparsers)
+    add_scan_parser(subparsers)
     return parser
 
 
