@@ -15,6 +15,10 @@ MAX_KNOTS = 20_000
 MAX_NAME_CHARS = 200
 MAX_DEPTH = 32  # the document is a few levels deep; deeper is an attack on the parser, not a path
 POSE_FIELDS = ("x_mm", "y_mm", "z_mm", "yaw_deg")
+# Generous bounds around the Cobra's reach (600 mm) and stroke: past them a knot is no pose at all,
+# and a 300-digit coordinate would only come back out in a V+ file.
+POSE_RANGES = {"x_mm": (-1000.0, 1000.0), "y_mm": (-1000.0, 1000.0), "z_mm": (-500.0, 1000.0),
+               "yaw_deg": (-1080.0, 1080.0)}
 # Bidirectional overrides and isolates: not category Cc, but they make a name display as something
 # else ("gpj.exe" shown as "exe.jpg"), so they go with the control characters.
 _BIDI = {chr(c) for c in (*range(0x202A, 0x202F), *range(0x2066, 0x206A))}
@@ -97,9 +101,27 @@ def check_document(data: Any) -> dict[str, Any]:
             if not _is_number(knot.get(name)):
                 raise DocumentError(f"knots[{i}].{name}: is {knot.get(name)!r}; give a finite number "
                                     f"({'degrees' if name.endswith('_deg') else 'millimetres'})")
+            lo, hi = POSE_RANGES[name]
+            if not lo <= knot[name] <= hi:
+                raise DocumentError(f"knots[{i}].{name}: {knot[name]!r} is outside {lo:g} to {hi:g} "
+                                    f"({'degrees' if name.endswith('_deg') else 'mm'}), beyond any pose of the arm")
+        joints = knot.get("joints")
+        if joints is not None and (not isinstance(joints, list) or len(joints) != 4
+                                   or not all(_is_number(v) for v in joints)):
+            raise DocumentError(f"knots[{i}].joints: give four numbers [j1_deg, j2_deg, j3_mm, j4_deg] "
+                                "(or leave it out)")
+        for name in ("drive", "t4"):
+            m = knot.get(name)
+            if m is not None and (not isinstance(m, list) or len(m) != 4
+                                  or not all(isinstance(r, list) and len(r) == 4 and all(_is_number(v) for v in r)
+                                             for r in m)):
+                raise DocumentError(f"knots[{i}].{name}: give a 4 x 4 matrix of numbers (or leave it out)")
     for part in ("params", "workpiece", "metrics"):
-        if data.get(part) is not None and not isinstance(data[part], dict):
+        if part in data and not isinstance(data[part], dict):
             raise DocumentError(f"{part}: must be an object (or left out)")
+    for part in ("tool", "path", "placement"):
+        if part in (data.get("params") or {}) and not isinstance(data["params"][part], dict):
+            raise DocumentError(f"params.{part}: must be an object (or left out)")
     if data.get("params") is not None:
         try:
             TeachConfig.from_dict(data["params"])  # the engine owns the limits and says them

@@ -100,6 +100,9 @@ class ManagedSession:
         # Append-only log read by the SSE stream by index (list.append is atomic under the GIL).
         self.events: list[dict] = []
         self._lock = threading.Lock()
+        self._log_lock = threading.Lock()
+        self._contour_key: tuple | None = None
+        self._contour: dict[str, list[float]] = {}
         self._running = threading.Event()  # cleared while paused
         self._running.set()
         self._stop = threading.Event()
@@ -149,10 +152,16 @@ class ManagedSession:
         }
 
     def true_contour(self) -> dict[str, list[float]]:
-        """The real surface along the line, s_mm against z_mm (the paper's first plot, dense)."""
+        """The real surface along the line, s_mm against z_mm (the paper's first plot, dense).
+
+        Cast once per line (241 rays: costly on a big upload), not on every poll of the session."""
         start, yaw = line_of(self.engine, self.config, self.workpiece)
-        rows = true_contour_mm(self.workpiece, start, yaw, self.config.path.length_mm)
-        return {"s_mm": rows[:, 0].round(3).tolist(), "z_mm": rows[:, 3].round(3).tolist()}
+        key = (start, yaw)
+        if self._contour_key != key:
+            rows = true_contour_mm(self.workpiece, start, yaw, self.config.path.length_mm)
+            self._contour = {"s_mm": rows[:, 0].round(3).tolist(), "z_mm": rows[:, 3].round(3).tolist()}
+            self._contour_key = key
+        return self._contour
 
     # --- transitions (called from request threads) -------------------------------------------
 
@@ -161,9 +170,9 @@ class ManagedSession:
             if self.state != "created":
                 raise InvalidTransition(f"cannot start a session that is {self.state}; only a created session can start")
             self.state = "running"
+            self._log("state", state="running")  # before the worker can log anything of its own
             self._thread = threading.Thread(target=self._run, name=f"{self.kind}-{self.id[:8]}", daemon=True)
             self._thread.start()
-        self._log("state", state="running")
 
     def pause(self) -> None:
         with self._lock:
@@ -302,7 +311,9 @@ class ManagedSession:
             log.exception("viewer frame failed for session %s", self.id)
 
     def _log(self, kind: str, **data: Any) -> None:
-        self.events.append({"seq": len(self.events), "type": kind, **data})
+        # Request threads and the worker both log: the lock keeps seq unique and in order.
+        with self._log_lock:
+            self.events.append({"seq": len(self.events), "type": kind, **data})
 
 
 class SessionManager:
@@ -388,7 +399,9 @@ class SessionManager:
         return session
 
     def list(self) -> list[ManagedSession]:
-        return sorted(self._sessions.values(), key=lambda s: s.created_at)
+        with self._lock:  # a snapshot: request threads add and forget sessions meanwhile
+            sessions = list(self._sessions.values())
+        return sorted(sessions, key=lambda s: s.created_at)
 
     def start(self, session_id: str) -> ManagedSession:
         session = self.get(session_id)
@@ -408,11 +421,11 @@ class SessionManager:
             self._sessions.pop(session_id, None)
 
     def shutdown(self, timeout_s: float = 5.0) -> None:
-        for session in list(self._sessions.values()):
+        for session in self.list():
             if session.state in LIVE_STATES:
                 try:
                     session.stop()
                 except InvalidTransition:
                     pass
-        for session in list(self._sessions.values()):
+        for session in self.list():
             session.join(timeout_s)

@@ -46,17 +46,22 @@ def to_csv(doc: dict[str, Any]) -> str:
             else:
                 v = k[key]
             if isinstance(v, float):
-                v = round(v, 4)
+                v = round(v, 4) + 0.0  # + 0.0 turns -0.0 into 0.0
             row.append(_safe_cell(v))
         w.writerow(row)
     return out.getvalue()
 
 
 def vplus_name(name: str) -> str:
-    """A V+ program name: lower-case letters, digits, '.' and '_', starting with a letter, 15 chars."""
-    cleaned = "".join(c if c.isalnum() or c in "._" else "_" for c in name.lower())
+    """A V+ program name: lower-case ASCII letters, digits, '.' and '_', starting with a letter, 15 chars."""
+    cleaned = "".join(c if (c.isascii() and c.isalnum()) or c in "._" else "_" for c in name.lower())
     cleaned = cleaned.lstrip("._0123456789") or "contour"
     return cleaned[:15]
+
+
+def vplus_comment(text: str) -> str:
+    """Text safe on a V+ comment line: printable ASCII only, no line breaks."""
+    return "".join(c if c.isascii() and c.isprintable() else "_" for c in str(text))[:60]
 
 
 def _fixed(v: float, digits: int = 3) -> str:
@@ -75,11 +80,11 @@ def to_vplus(doc: dict[str, Any], program: str = "contour", speed_pct: float = 2
     if n == 0:
         raise ValueError("a V+ program needs at least one knot")
     name = vplus_name(program)
-    tool = doc.get("params", {}).get("tool", {})
+    tool = (doc.get("params") or {}).get("tool") or {}
     lines = [
         f".PROGRAM {name}()",
         f"    ; taught by Contour Teach: {n} knots, SDD {float(tool.get('sdd_mm', math.nan)):.2f} mm, "
-        f"workpiece {doc.get('workpiece', {}).get('id', '?')}",
+        f"workpiece {vplus_comment((doc.get('workpiece') or {}).get('id') or '?')}",
         "    ; locations: x, y, z, yaw, pitch, roll in mm and degrees, robot base frame",
         f"    SPEED {speed_pct:g} ALWAYS",
     ]

@@ -11,7 +11,7 @@ import sqlite3
 
 import pytest
 from fastapi.testclient import TestClient
-from hypothesis import given, settings as hsettings, strategies as st
+from hypothesis import example, given, settings as hsettings, strategies as st
 
 from app.cli import main as cli_main
 from app.documents import DocumentError, check_document
@@ -187,14 +187,21 @@ def test_import_limits_name_and_size(client):
 
 
 @hsettings(max_examples=60, deadline=None)
-@given(st.lists(st.floats(allow_nan=True, allow_infinity=True), min_size=4, max_size=4))
-def test_check_document_refuses_exactly_the_non_finite(values):
-    doc = {"format": "contour-teach/path@1",
-           "knots": [dict(zip(("x_mm", "y_mm", "z_mm", "yaw_deg"), values))]}
-    if all(math.isfinite(v) for v in values):
+@given(st.lists(st.one_of(st.floats(allow_nan=True, allow_infinity=True), st.floats(-900.0, 900.0)),
+                min_size=4, max_size=4))
+@example([380.0, 0.0, 60.0, 0.0])
+def test_check_document_refuses_exactly_the_non_finite_and_the_out_of_range(values):
+    from app.documents import POSE_RANGES
+
+    pose = dict(zip(("x_mm", "y_mm", "z_mm", "yaw_deg"), values))
+    doc = {"format": "contour-teach/path@1", "knots": [pose]}
+    if not all(math.isfinite(v) for v in values):
+        with pytest.raises(DocumentError, match="finite"):
+            check_document(doc)
+    elif all(POSE_RANGES[k][0] <= v <= POSE_RANGES[k][1] for k, v in pose.items()):
         assert check_document(doc) is doc
     else:
-        with pytest.raises(DocumentError, match="finite"):
+        with pytest.raises(DocumentError, match="outside"):
             check_document(doc)
 
 
@@ -301,3 +308,26 @@ def test_cli_export_from_a_file_and_a_stored_program(tmp_path, capsys):
     assert "NaN" in capsys.readouterr().err
     assert cli_main(["export", "f" * 32, "--format", "json", "--data-dir", str(tmp_path / "data")]) == 2
     assert "no program" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("change, words", [
+    ({"workpiece": None}, "workpiece"),
+    ({"params": None}, "params"),
+    ({"params": {"tool": None}}, "params.tool"),
+    ({"knots": [{"x_mm": 380.0, "y_mm": 0.0, "z_mm": 1e308, "yaw_deg": 0.0}]}, "z_mm"),
+    ({"knots": [{"x_mm": 5000.0, "y_mm": 0.0, "z_mm": 60.0, "yaw_deg": 0.0}]}, "x_mm"),
+    ({"knots": [{"x_mm": 380.0, "y_mm": 0.0, "z_mm": 60.0, "yaw_deg": 0.0, "joints": "abc"}]}, "joints"),
+    ({"knots": [{"x_mm": 380.0, "y_mm": 0.0, "z_mm": 60.0, "yaw_deg": 0.0, "t4": [[1, 2], [3]]}]}, "t4"),
+])
+def test_documents_that_could_not_be_exported_are_refused(client, change, words):
+    before = total(client)
+    r = client.post("/api/programs/import", json={**minimal_doc(), **change})
+    assert r.status_code == 422 and words in r.json()["detail"], r.text
+    assert total(client) == before
+
+
+def test_vplus_program_name_is_ascii_for_the_controller(client):
+    pid = client.post("/api/programs/import?name=日本語 ünï", json=minimal_doc()).json()["id"]
+    text = client.get(f"/api/programs/{pid}/export?format=vplus").text
+    first = text.splitlines()[0]
+    assert first.startswith(".PROGRAM ") and first.isascii()
