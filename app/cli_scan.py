@@ -7,8 +7,7 @@ import json
 import sys
 from pathlib import Path
 
-from app.cli_teach import _T, add_run_arguments, config_from_args, load_workpiece
-from sim.config import ConfigError
+from app.cli_teach import _T, add_run_arguments, prepare_run
 
 
 def add_scan_parser(subparsers: argparse._SubParsersAction) -> None:
@@ -29,12 +28,10 @@ def add_scan_parser(subparsers: argparse._SubParsersAction) -> None:
 def run_scan(args: argparse.Namespace) -> int:
     from sim.scan import scan, to_ply
 
-    try:
-        base = config_from_args(args)
-        workpiece = load_workpiece(args, base)
-    except (ConfigError, ValueError) as e:
-        print(f"contour-teach scan: error: {e}", file=sys.stderr)
+    prepared = prepare_run(args, "scan")
+    if prepared is None:
         return 2
+    base, workpiece = prepared
     print(f"{'line':>4s} {'offset [mm]':>11s} {'n':>4s} {'mean e^2 [mm^2]':>16s} {'std [mm]':>9s}  fault")
 
     def show(k, row):

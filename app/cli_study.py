@@ -7,7 +7,7 @@ import csv
 import sys
 from pathlib import Path
 
-from app.cli_teach import add_run_arguments, config_from_args, load_workpiece
+from app.cli_teach import add_run_arguments, prepare_run
 from sim.config import ConfigError
 
 
@@ -39,12 +39,10 @@ def add_study_parser(subparsers: argparse._SubParsersAction) -> None:
 def run_study(args: argparse.Namespace) -> int:
     from sim.study import best, sweep
 
-    try:
-        base = config_from_args(args)
-        workpiece = load_workpiece(args, base)
-    except (ConfigError, ValueError) as e:
-        print(f"contour-teach study: error: {e}", file=sys.stderr)
+    prepared = prepare_run(args, "study")
+    if prepared is None:
         return 2
+    base, workpiece = prepared
     print(f"{'SDD [mm]':>9s} {'DX [mm]':>8s} {'SDD/DX':>7s} {'n':>4s} {'mean e^2 [mm^2]':>16s} {'std [mm]':>9s} "
           f"{'moves':>6s}  fault")
 

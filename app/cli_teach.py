@@ -92,6 +92,22 @@ def load_workpiece(args: argparse.Namespace, config: TeachConfig):
     return workpiece_from_file(path, units=args.units, placement=config.placement)
 
 
+def prepare_run(args: argparse.Namespace, command: str):
+    """(config, workpiece) for a run's options, or None after saying on stderr what is wrong.
+
+    Without --length-mm a mesh file is taught over its own length (a built-in's is 80 mm)."""
+    try:
+        config = config_from_args(args)
+        workpiece = load_workpiece(args, config)
+        if args.length_mm is None and workpiece.length_mm != config.path.length_mm:
+            config = config.with_changes(path=dataclasses.replace(config.path, length_mm=workpiece.length_mm))
+            config.validate()
+    except (ConfigError, ValueError) as e:
+        print(f"contour-teach {command}: error: {e}", file=sys.stderr)
+        return None
+    return config, workpiece
+
+
 class _ProgressBar:
     def __init__(self, stream):
         self.stream = stream
@@ -141,15 +157,10 @@ def run_teach(args: argparse.Namespace) -> int:
     from sim.plots import plot_png
     from sim.teach import TeachSession
 
-    try:
-        config = config_from_args(args)
-        workpiece = load_workpiece(args, config)
-        if args.length_mm is None and workpiece.length_mm != config.path.length_mm:
-            config = config.with_changes(path=dataclasses.replace(config.path, length_mm=workpiece.length_mm))
-            config.validate()
-    except (ConfigError, ValueError) as e:
-        print(f"contour-teach teach: error: {e}", file=sys.stderr)
+    prepared = prepare_run(args, "teach")
+    if prepared is None:
         return 2
+    config, workpiece = prepared
     bar = _ProgressBar(sys.stderr) if not args.quiet else None
     session = TeachSession(config, workpiece=workpiece)
     while not session.done:
