@@ -15,12 +15,15 @@ schema = (schemathesis.openapi.from_asgi("/openapi.json", create_app(Settings())
           .exclude(path_regex=r".*/events$")
           .exclude(method="POST", path="/api/workpieces"))
 
-_SENT = ("method", "url", "headers", "params", "json", "data", "content", "cookies")
+# Cookies are left out: the API reads none, and httpx deprecates per-request cookies.
+_SENT = ("method", "url", "headers", "params", "json", "data", "content")
 
 
 @schema.parametrize()
 @settings(max_examples=20, deadline=None, suppress_health_check=list(HealthCheck))
 def test_no_server_error(case, live_client):
-    kwargs = case.as_transport_kwargs(base_url="http://testserver")
-    r = live_client.request(**{k: v for k, v in kwargs.items() if k in _SENT})
+    kwargs = {k: v for k, v in case.as_transport_kwargs(base_url="http://testserver").items() if k in _SENT}
+    if isinstance(kwargs.get("data"), (bytes, str)):
+        kwargs["content"] = kwargs.pop("data")  # raw bodies go as content in httpx
+    r = live_client.request(**kwargs)
     assert r.status_code < 500, (case.as_curl_command(), r.status_code, r.text[:300])
