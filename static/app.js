@@ -14,11 +14,16 @@ let plots = [];
 
 class ApiError extends Error {}
 
-async function api(method, url, body) {
+// The one API helper of the page (parts.js and programs.js call it too): a JSON body, or a raw
+// `body` with its `contentType` (a File streams as it is); errors become sentences.
+async function api(method, url, json, { body, contentType } = {}) {
   const opts = { method, headers: {} };
-  if (body !== undefined) {
+  if (json !== undefined) {
     opts.headers["Content-Type"] = "application/json";
-    opts.body = JSON.stringify(body);
+    opts.body = JSON.stringify(json);
+  } else if (body !== undefined) {
+    opts.headers["Content-Type"] = contentType;
+    opts.body = body;
   }
   let res;
   try {
@@ -28,21 +33,31 @@ async function api(method, url, body) {
   }
   if (res.status === 204) return null;
   let data = null;
-  try { data = await res.json(); } catch (_) { /* not JSON */ }
+  try { data = await res.json(); } catch (_) { /* not JSON: never show a raw body */ }
   if (!res.ok) {
-    const detail = data && data.detail !== undefined
-      ? (typeof data.detail === "string" ? data.detail : JSON.stringify(data.detail))
-      : res.statusText;
+    const detail = data && data.detail !== undefined ? detailText(data.detail) : (res.statusText || "no details");
     throw new ApiError(`${describeStatus(res.status)}: ${detail}`);
   }
   return data;
 }
 
+// FastAPI's own validation errors are a list of {loc, msg}; ours are one string.
+function detailText(detail) {
+  if (typeof detail === "string") return detail;
+  if (Array.isArray(detail)) {
+    return detail.map((d) => {
+      const loc = Array.isArray(d.loc) ? d.loc.filter((p) => p !== "body").join(".") : "";
+      return loc ? `${loc}: ${d.msg}` : String(d.msg);
+    }).join("; ");
+  }
+  return JSON.stringify(detail);
+}
+
 function describeStatus(code) {
   return {
-    404: "Not found", 409: "Not possible now", 410: "Deleted", 413: "Too large", 415: "Unsupported file",
-    422: "Invalid parameter",
-    429: "Too many sessions", 500: "Server error",
+    400: "Bad request", 404: "Not found", 409: "Not possible now", 410: "Deleted", 413: "Too large",
+    415: "Unsupported file", 422: "Invalid parameter", 429: "Too many sessions", 500: "Server error",
+    502: "Server unreachable", 503: "Server busy",
   }[code] || `Error ${code}`;
 }
 

@@ -3,7 +3,8 @@
 //
 // Kept apart from app.js (and wrapped in an IIFE) because classic scripts share one global scope:
 // app.js already declares `$`, `api`, `fmt`, ... at top level, and redeclaring them here would be a
-// SyntaxError. From app.js this file uses only the optional `window.contourTeach` hook and the DOM.
+// SyntaxError. From app.js this file uses its `api` helper, the optional `window.contourTeach` hook
+// and the DOM.
 "use strict";
 
 (() => {
@@ -16,52 +17,6 @@
   let total = 0;
   let saveFor = null;                      // id of the finished teaching session Save would keep
   let playback = null;                     // {id, program, timer} of the playback being watched
-
-  // --- API: errors become sentences -------------------------------------------------------------
-
-  const STATUS_WORDS = {
-    400: "Bad request", 404: "Not found", 409: "Not possible now", 413: "Too large",
-    415: "Wrong content type", 422: "Invalid", 429: "Too many sessions", 500: "Server error",
-    502: "Server unreachable", 503: "Server busy",
-  };
-
-  // FastAPI's own validation errors are a list of {loc, msg}; ours are one string.
-  function detailText(detail) {
-    if (typeof detail === "string") return detail;
-    if (Array.isArray(detail)) {
-      return detail.map((d) => {
-        const loc = Array.isArray(d.loc) ? d.loc.filter((p) => p !== "body").join(".") : "";
-        return loc ? `${loc}: ${d.msg}` : String(d.msg);
-      }).join("; ");
-    }
-    return JSON.stringify(detail);
-  }
-
-  async function call(method, url, { json, body, contentType } = {}) {
-    const opts = { method, headers: {} };
-    if (json !== undefined) {
-      opts.headers["Content-Type"] = "application/json";
-      opts.body = JSON.stringify(json);
-    } else if (body !== undefined) {
-      opts.headers["Content-Type"] = contentType;
-      opts.body = body;
-    }
-    let res;
-    try {
-      res = await fetch(url, opts);
-    } catch (e) {
-      throw new Error(`The server did not answer (${e.message}). Is contour-teach serve running?`);
-    }
-    if (res.status === 204) return null;
-    let data = null;
-    try { data = await res.json(); } catch (_) { /* not JSON: never show a raw body */ }
-    if (!res.ok) {
-      const words = STATUS_WORDS[res.status] || `Error ${res.status}`;
-      const detail = data && data.detail !== undefined ? detailText(data.detail) : (res.statusText || "no details");
-      throw new Error(`${words}: ${detail}`);
-    }
-    return data;
-  }
 
   function say(msg, isError) {
     const ok = $("prog-message"), bad = $("prog-error");
@@ -93,7 +48,7 @@
   // live panel, matched against the sessions list (the hook may be lost in a merge; this keeps working).
   async function currentSession() {
     const hook = window.contourTeach && window.contourTeach.current && window.contourTeach.current();
-    const rows = await call("GET", "/api/sessions");
+    const rows = await api("GET", "/api/sessions");
     if (hook) return rows.find((s) => s.id === hook) || null;
     const short = $("session-id").textContent.trim();
     const hits = rows.filter((s) => s.id.startsWith(short));
@@ -131,7 +86,7 @@
     say("");
     const name = $("prog-name").value.trim();
     try {
-      const p = await call("POST", "/api/programs", { json: { session_id: saveFor, ...(name ? { name } : {}) } });
+      const p = await api("POST", "/api/programs", { session_id: saveFor, ...(name ? { name } : {}) });
       $("prog-name").value = "";
       say(`Saved “${p.name}” (${p.knot_count} knots).`);
       offset = 0;  // newest first: the new program is on the first page
@@ -146,7 +101,7 @@
   async function refresh() {
     let page;
     try {
-      page = await call("GET", `/api/programs?offset=${offset}&limit=${PAGE}`);
+      page = await api("GET", `/api/programs?offset=${offset}&limit=${PAGE}`);
     } catch (e) {
       fail("Programs list")(e);
       return;
@@ -201,7 +156,7 @@
     const commit = async () => {
       say("");
       try {
-        const q = await call("PATCH", `/api/programs/${encodeURIComponent(p.id)}`, { json: { name: input.value } });
+        const q = await api("PATCH", `/api/programs/${encodeURIComponent(p.id)}`, { name: input.value });
         say(`Renamed to “${q.name}”.`);
         await refresh();
       } catch (e) {
@@ -224,7 +179,7 @@
     if (!window.confirm(`Delete program “${p.name}”? This cannot be undone.`)) return;
     say("");
     try {
-      await call("DELETE", `/api/programs/${encodeURIComponent(p.id)}`);
+      await api("DELETE", `/api/programs/${encodeURIComponent(p.id)}`);
       say(`Deleted “${p.name}”.`);
     } catch (e) {
       fail("Delete")(e);
@@ -243,7 +198,7 @@
     try {
       // The File itself is the body: the browser streams it and sends its length, so the server can
       // refuse a huge file (413) before anything is read into this page's memory.
-      const p = await call("POST", `/api/programs/import?name=${encodeURIComponent(stem)}`,
+      const p = await api("POST", `/api/programs/import?name=${encodeURIComponent(stem)}`, undefined,
         { body: file, contentType: "application/json" });
       say(`Imported “${p.name}” (${p.knot_count} knots).`);
       offset = 0;
@@ -271,7 +226,7 @@
     say("");
     let s;
     try {
-      s = await call("POST", `/api/programs/${encodeURIComponent(p.id)}/playback`, { json: { speed: pageSpeed(), mode } });
+      s = await api("POST", `/api/programs/${encodeURIComponent(p.id)}/playback`, { speed: pageSpeed(), mode });
     } catch (e) {
       fail(`Play back “${p.name}”`)(e);
       return;
@@ -310,7 +265,7 @@
   async function poll(id) {
     if (!playback || playback.id !== id) return;  // a newer playback took over
     try {
-      const s = await call("GET", `/api/sessions/${encodeURIComponent(id)}`);
+      const s = await api("GET", `/api/sessions/${encodeURIComponent(id)}`);
       if (!playback || playback.id !== id) return;
       showPlayback(s);
       if (TERMINAL.includes(s.state)) return;
