@@ -219,10 +219,7 @@ class Store:
 
     def get(self, program_id: str) -> Program:
         with self._read() as session:
-            program = session.get(Program, program_id)
-        if program is None:
-            raise ProgramNotFound(f"no program with id {program_id!r}")
-        return program
+            return _found(session, program_id)
 
     def page(self, offset: int, limit: int) -> tuple[list[Program], int]:
         """Newest first; the documents are not loaded (a list needs only the columns)."""
@@ -241,19 +238,22 @@ class Store:
 
     def rename(self, program_id: str, name: str) -> Program:
         with self._write() as session:
-            program = session.get(Program, program_id)
-            if program is None:
-                raise ProgramNotFound(f"no program with id {program_id!r}")
+            program = _found(session, program_id)
             program.name = name
             program.updated_at = _now()
         return program
 
     def delete(self, program_id: str) -> None:
         with self._write() as session:
-            program = session.get(Program, program_id)
-            if program is None:
-                raise ProgramNotFound(f"no program with id {program_id!r}")
-            session.delete(program)
+            session.delete(_found(session, program_id))
+
+
+def _found(session: Session, program_id: str) -> Program:
+    """The program with that id, or ProgramNotFound (the API's 404)."""
+    program = session.get(Program, program_id)
+    if program is None:
+        raise ProgramNotFound(f"no program with id {program_id!r}")
+    return program
 
 
 def _number(value: Any) -> float | None:
