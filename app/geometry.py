@@ -12,10 +12,7 @@ def line_of(engine: Any, config: Any, workpiece: Any) -> tuple[tuple[float, floa
     """Start [mm] and yaw [deg] of the line: the engine's once it exists, else the config's or the part's."""
     if engine is not None:
         return (float(engine.start_xy[0]), float(engine.start_xy[1])), float(engine.yaw_deg)
-    path = config.path
-    start = path.start_mm if path.start_mm is not None else workpiece.contour_start_mm
-    yaw = path.yaw_deg if path.yaw_deg is not None else workpiece.yaw_deg
-    return (float(start[0]), float(start[1])), float(yaw)
+    return workpiece.line_of(config.path.start_mm, config.path.yaw_deg)
 
 
 def true_contour_mm(workpiece: Any, start_mm: Any, yaw_deg: float, length_mm: float, n: int = 241) -> np.ndarray:
@@ -45,8 +42,7 @@ def resolve_line(params: dict[str, Any], workpiece: Any) -> dict[str, Any]:
         if path.get("yaw_deg") is not None or path.get("length_mm") is not None:
             raise ConfigError("path.end_mm", "give either end_mm or yaw_deg/length_mm, not both: "
                                              "the end point sets the direction and the length")
-        start = path.get("start_mm")
-        start = workpiece.contour_start_mm if start is None else start
+        start, _ = workpiece.line_of(path.get("start_mm"))
         dx, dy = float(end[0]) - float(start[0]), float(end[1]) - float(start[1])
         length = math.hypot(dx, dy)
         if length < 1.0:

@@ -56,9 +56,7 @@ class ViewedPlayback(PlaybackSession):
                  on_frame: Callable[[Any], None] | None = None, workpiece: Any = None):
         super().__init__(doc, workpiece=workpiece, mode=mode, speed_pct=speed_pct, on_frame=on_frame,
                          physics=config.physics)
-        path = config.path
-        self.start_xy = tuple(path.start_mm) if path.start_mm is not None else self.workpiece.contour_start_mm
-        self.yaw_deg = path.yaw_deg if path.yaw_deg is not None else self.workpiece.yaw_deg
+        self.start_xy, self.yaw_deg = self.workpiece.line_of(config.path.start_mm, config.path.yaw_deg)
         self._switch_mm = (self.tool.sr_mm, self.tool.sr_mm - self.tool.sdd_mm)  # sensor 1, sensor 2 switch distances
         self._sensor_ids = [self.model.sensor(f"range{k}").id for k in (1, 2)]
         self._site_ids = [self.model.site(s).id for s in SENSOR_SITES]

@@ -26,8 +26,7 @@ def scan(base: TeachConfig, lines: int, spacing_mm: float, workpiece: Workpiece 
     if not 0.1 <= spacing_mm <= 100.0:
         raise ValueError(f"spacing_mm {spacing_mm} out of range; allowed 0.1 to 100")
     part = workpiece if workpiece is not None else make_builtin(base.workpiece_id, base.placement)
-    start = base.path.start_mm if base.path.start_mm is not None else part.contour_start_mm
-    yaw = base.path.yaw_deg if base.path.yaw_deg is not None else part.yaw_deg
+    start, yaw = part.line_of(base.path.start_mm, base.path.yaw_deg)
     across = np.array([-math.sin(math.radians(yaw)), math.cos(math.radians(yaw))])
     points, per_line, all_knots = [], [], []
     for k in range(lines):

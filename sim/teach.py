@@ -62,8 +62,7 @@ class TeachSession:
         preset = tool.sensor_preset
         self.switches = (ProximitySwitch(tool.sr_mm, preset, rng),
                          ProximitySwitch(tool.sr_mm - tool.sdd_mm, preset, rng))
-        self.start_xy = tuple(path.start_mm) if path.start_mm is not None else self.workpiece.contour_start_mm
-        self.yaw_deg = path.yaw_deg if path.yaw_deg is not None else self.workpiece.yaw_deg
+        self.start_xy, self.yaw_deg = self.workpiece.line_of(path.start_mm, path.yaw_deg)
         self.step_mm = config.step_mm
         self._top_mm = self.workpiece.top_mm  # cached: trimesh re-hashes the mesh on every bounds call
         self.approach_z_mm = (path.approach_height_mm if path.approach_height_mm is not None

@@ -15,7 +15,7 @@ import numpy as np
 import trimesh
 
 from sim.config import Placement
-from sim.transforms import rot_z
+from sim.transforms import rot_z, trans
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -44,6 +44,12 @@ class Workpiece:
     def height_mm(self, x_mm, y_mm) -> np.ndarray:
         """True surface height above the table at world (x, y) [mm]; 0 off the part (the table)."""
         return self.height_fn(np.asarray(x_mm, dtype=float), np.asarray(y_mm, dtype=float))
+
+    def line_of(self, start_mm=None, yaw_deg=None) -> tuple[tuple[float, float], float]:
+        """The teaching line's start (x, y) [mm] and direction [deg]: the given values, else the part's own."""
+        start = self.contour_start_mm if start_mm is None else start_mm
+        yaw = self.yaw_deg if yaw_deg is None else yaw_deg
+        return (float(start[0]), float(start[1])), float(yaw)
 
     def describe(self) -> dict:
         return {"id": self.id, "name": self.name, "kind": self.kind, "bounds_mm": self.bounds_mm,
@@ -167,7 +173,7 @@ def profile_workpiece(workpiece_id: str, prof: Profile, placement: Placement = P
     """A part made by extruding a height profile, centred at the placement."""
     local = extrude_profile(prof.samples_u, prof.samples_h, prof.width_mm)
     # Centre the part's frame on its footprint so the placement is the centre, as for user meshes.
-    centre = trans_matrix(-prof.length_mm / 2.0, 0.0)
+    centre = trans(-prof.length_mm / 2.0, 0.0, 0.0)
     world_from_local = placement_matrix(placement) @ centre
     mesh = local.copy()
     mesh.apply_transform(world_from_local)
@@ -190,12 +196,6 @@ def placement_matrix(placement: Placement) -> np.ndarray:
     """World from part frame: turn by yaw about Z, then move the centre to (x, y)."""
     m = rot_z(placement.yaw_deg)
     m[:2, 3] = (placement.x_mm, placement.y_mm)
-    return m
-
-
-def trans_matrix(x: float, y: float) -> np.ndarray:
-    m = np.eye(4)
-    m[:2, 3] = (x, y)
     return m
 
 
