@@ -13,14 +13,14 @@ from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 from fastapi.staticfiles import StaticFiles
 
-from app.routers import health, programs, sessions, workpieces
-from app.routers import viewer as viewer_api
-from app.session_manager import SessionError, SessionManager
+from app.api import health, programs, sessions, workpieces
+from app.api import viewer as viewer_api
+from app.sessions.manager import SessionError, SessionManager
 from app.settings import Settings
-from app.store import Store
-from app.workpiece_library import WorkpieceLibrary
+from app.store.database import Store
+from app.parts.library import WorkpieceLibrary
 from sim.config import ConfigError, TeachConfig
-from sim.workpieces import builtin_workpieces
+from sim.parts.workpieces import builtin_workpieces
 
 log = logging.getLogger(__name__)
 
@@ -45,7 +45,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
 
     @asynccontextmanager
     async def lifespan(app: FastAPI):
-        from app.viewer import Viewer  # the only viser user; imported late so `import app.main` stays light
+        from app.viewer.scene import Viewer  # the only viser user; imported late so `import app.main` stays light
 
         cfg = settings if settings is not None else Settings()
         cfg.data_dir.mkdir(parents=True, exist_ok=True)
@@ -108,7 +108,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.include_router(programs.router, prefix="/api")
     app.include_router(viewer_api.router, prefix="/api")
 
-    from app.viewer_proxy import router as viewer_router
+    from app.viewer.proxy import router as viewer_router
 
     app.include_router(viewer_router)
     # Last: a mount at "/" would otherwise shadow /api and /viser.

@@ -24,7 +24,7 @@ import uvicorn  # noqa: E402
 
 from app.main import create_app  # noqa: E402
 from app.settings import Settings  # noqa: E402
-from app.viewer_proxy import WS_MAX_SIZE  # noqa: E402
+from app.viewer.proxy import WS_MAX_SIZE  # noqa: E402
 from sim.config import TeachConfig  # noqa: E402
 from sim.teach import TeachSession  # noqa: E402
 

@@ -18,7 +18,7 @@ from sim.config import COBRA_S600, PhysicsConfig, Placement, ToolConfig
 from sim.kinematics import UnreachableError, fk, ik
 from sim.motion import ArmDriver, PROFILES, move_duration_s
 from sim.robot import build_scene, home_data, qpos_from_joints
-from sim.workpieces import Workpiece, make_builtin
+from sim.parts.workpieces import Workpiece, make_builtin
 
 PLAYBACK_MODES = ("joint", "linear")
 APPRO_MM = 50.0

@@ -15,7 +15,7 @@ import numpy as np
 from sim.config import TeachConfig
 from sim.metrics import tracking_metrics
 from sim.teach import TeachSession
-from sim.workpieces import Workpiece, make_builtin
+from sim.parts.workpieces import Workpiece, make_builtin
 
 
 def scan(base: TeachConfig, lines: int, spacing_mm: float, workpiece: Workpiece | None = None,

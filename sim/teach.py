@@ -30,7 +30,7 @@ from sim.motion import ArmDriver, SettleTimeout
 from sim.robot import GROUP_WORKPIECE, SENSOR_SITES, build_scene, home_data
 from sim.sensors import ProximitySwitch
 from sim.transforms import compose, drive_transform, pose_of, t4, tool_transform, trans, workobject_frame
-from sim.workpieces import Workpiece, make_builtin
+from sim.parts.workpieces import Workpiece, make_builtin
 
 PATH_FORMAT = "contour-teach/path@1"
 

@@ -7,7 +7,7 @@ import pytest
 from sim.algorithms import DualSensorLogic
 from sim.config import TeachConfig, ToolConfig
 from sim.teach import TeachSession
-from sim.workpieces import plate_profile, profile_workpiece
+from sim.parts.workpieces import plate_profile, profile_workpiece
 
 TOOL = ToolConfig()
 X = 400.0  # the plate's centre; sensor 1 over it, sensor 2 DX ahead

@@ -222,7 +222,7 @@ def test_health_stays_fast_while_sessions_run(client):
 
 
 def test_old_finished_sessions_are_forgotten_past_the_keep_limit():
-    from app.session_manager import SessionManager
+    from app.sessions.manager import SessionManager
 
     manager = SessionManager(max_sessions=2, workpiece_ids=["semicircle"], keep_finished=2)
     ids = []

@@ -14,11 +14,11 @@ from fastapi.testclient import TestClient
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from app.geometry import ray_mesh_hit_mm
+from app.parts.geometry import ray_mesh_hit_mm
 from app.main import create_app
 from app.settings import Settings
-from sim.user_mesh import FILE_TYPES
-from sim.workpieces import extrude_profile, make_builtin
+from sim.parts.user_mesh import FILE_TYPES
+from sim.parts.workpieces import extrude_profile, make_builtin
 from tests.api_helpers import teach, wait_done
 
 GROOVE_DEPTH_MM = 10.0

@@ -17,7 +17,7 @@ from pathlib import Path
 import httpx
 import pytest
 
-from app.store import DB_FILE
+from app.store.database import DB_FILE
 
 BURST = 400  # requests in the burst (bounded: loopback only, a few seconds at most)
 KILL_AFTER = 60  # acknowledged programs before the SIGKILL

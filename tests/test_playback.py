@@ -7,7 +7,7 @@ import json
 import pytest
 
 from sim.config import TeachConfig
-from sim.export import to_csv, to_json, to_vplus
+from sim.exports.formats import to_csv, to_json, to_vplus
 from sim.playback import PlaybackError, PlaybackSession
 from sim.teach import TeachSession
 

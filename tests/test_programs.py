@@ -14,10 +14,10 @@ from fastapi.testclient import TestClient
 from hypothesis import example, given, settings as hsettings, strategies as st
 
 from app.cli import main as cli_main
-from app.documents import DocumentError, check_document
+from app.store.documents import DocumentError, check_document
 from app.main import create_app
 from app.settings import Settings
-from app.store import DB_FILE, SCHEMA_VERSION, Store
+from app.store.database import DB_FILE, SCHEMA_VERSION, Store
 from tests.api_helpers import teach, wait_done
 
 
@@ -191,7 +191,7 @@ def test_import_limits_name_and_size(client):
                 min_size=4, max_size=4))
 @example([380.0, 0.0, 60.0, 0.0])
 def test_check_document_refuses_exactly_the_non_finite_and_the_out_of_range(values):
-    from app.documents import POSE_RANGES
+    from app.store.documents import POSE_RANGES
 
     pose = dict(zip(("x_mm", "y_mm", "z_mm", "yaw_deg"), values))
     doc = {"format": "contour-teach/path@1", "knots": [pose]}

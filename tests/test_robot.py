@@ -8,7 +8,7 @@ import numpy as np
 from sim.config import COBRA_S600, TeachConfig
 from sim.kinematics import fk
 from sim.robot import JOINTS, TCP_SITE, build_scene, home_data, joints_from_qpos
-from sim.workpieces import make_builtin
+from sim.parts.workpieces import make_builtin
 
 
 def test_scene_steps_one_second_under_random_targets_without_warnings():

@@ -8,7 +8,7 @@ import pytest
 from sim.config import SENSOR_PRESETS, SensorPreset, TeachConfig, ToolConfig
 from sim.sensors import ProximitySwitch
 from sim.teach import TeachSession
-from sim.workpieces import plate_profile, profile_workpiece
+from sim.parts.workpieces import plate_profile, profile_workpiece
 
 PLATE_MM = 20.0
 

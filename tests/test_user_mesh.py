@@ -1,4 +1,4 @@
-"""Tests for sim.user_mesh: refusing bad uploads, loading good ones in mm, placement, reach, vertical rays."""
+"""Tests for sim.parts.user_mesh: refusing bad uploads, loading good ones in mm, placement, reach, vertical rays."""
 
 from __future__ import annotations
 
@@ -15,7 +15,7 @@ import trimesh
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from sim.user_mesh import (
+from sim.parts.user_mesh import (
     FILE_TYPES,
     R_MIN_MM,
     MeshError,

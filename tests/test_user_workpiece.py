@@ -7,9 +7,9 @@ import pytest
 
 from sim.config import Placement, TeachConfig
 from sim.teach import TeachSession
-from sim.user_mesh import MeshError, load_user_mesh
-from sim.user_workpiece import workpiece_from_mesh
-from sim.workpieces import extrude_profile, make_builtin
+from sim.parts.user_mesh import MeshError, load_user_mesh
+from sim.parts.user_workpiece import workpiece_from_mesh
+from sim.parts.workpieces import extrude_profile, make_builtin
 
 GROOVE_DEPTH_MM = 10.0
 

@@ -15,7 +15,7 @@ import uvicorn
 
 from app.main import create_app
 from app.settings import Settings
-from app.viewer_proxy import WS_MAX_SIZE
+from app.viewer.proxy import WS_MAX_SIZE
 
 pytestmark = pytest.mark.browser
 

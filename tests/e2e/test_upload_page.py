@@ -11,8 +11,8 @@ import httpx
 import numpy as np
 import pytest
 
-from app.viewer import CAMERA_FOV_RAD, CAMERA_LOOK_AT_M, CAMERA_POSITION_M
-from sim.workpieces import extrude_profile
+from app.viewer.scene import CAMERA_FOV_RAD, CAMERA_LOOK_AT_M, CAMERA_POSITION_M
+from sim.parts.workpieces import extrude_profile
 # The same real server and browser as the page test (module-scoped there, so this module gets its own).
 from tests.e2e.test_page import base_url, browser  # noqa: F401  (pytest fixtures)
 

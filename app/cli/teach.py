@@ -79,7 +79,7 @@ def config_from_args(args: argparse.Namespace) -> TeachConfig:
 
 def load_workpiece(args: argparse.Namespace, config: TeachConfig):
     """A built-in by name, or a user mesh file placed on the table."""
-    from sim.workpieces import builtin_ids, make_builtin
+    from sim.parts.workpieces import builtin_ids, make_builtin
 
     if args.workpiece in builtin_ids():
         return make_builtin(args.workpiece, config.placement)
@@ -87,7 +87,7 @@ def load_workpiece(args: argparse.Namespace, config: TeachConfig):
     if not path.is_file():
         raise ConfigError("workpiece", f"{args.workpiece!r} is neither a built-in ({', '.join(builtin_ids())}) "
                                        "nor a mesh file")
-    from sim.user_workpiece import workpiece_from_file
+    from sim.parts.user_workpiece import workpiece_from_file
 
     return workpiece_from_file(path, units=args.units, placement=config.placement)
 
@@ -153,7 +153,7 @@ def summary_table(doc: dict) -> str:
 
 
 def run_teach(args: argparse.Namespace) -> int:
-    from sim.export import to_csv, to_json
+    from sim.exports.formats import to_csv, to_json
     from sim.plots import plot_png
     from sim.teach import TeachSession
 

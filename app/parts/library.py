@@ -15,9 +15,9 @@ from typing import Any
 import numpy as np
 
 from sim.config import Placement
-from sim.user_mesh import LoadedMesh, MeshError, load_user_mesh
-from sim.user_workpiece import workpiece_from_mesh
-from sim.workpieces import Workpiece
+from sim.parts.user_mesh import LoadedMesh, MeshError, load_user_mesh
+from sim.parts.user_workpiece import workpiece_from_mesh
+from sim.parts.workpieces import Workpiece
 
 log = logging.getLogger(__name__)
 

@@ -17,7 +17,7 @@ log = logging.getLogger(__name__)
 router = APIRouter(include_in_schema=False)
 
 # viser ships its built client as one self-contained index.html (scripts and styles inlined);
-# found by spec, not import, so that app/viewer.py stays the only module importing viser.
+# found by spec, not import, so that app/viewer/scene.py stays the only module importing viser.
 _VISER_CLIENT = Path(importlib.util.find_spec("viser").origin).parent / "client" / "build" / "index.html"
 # viser sends whole scenes (meshes) in one message; match its own 50 MB limit with room to spare.
 WS_MAX_SIZE = 64 * 1024 * 1024

@@ -11,7 +11,7 @@ from sim.config import TeachConfig
 from sim.metrics import tracking_metrics
 from sim.playback import PLAYBACK_MODES, PlaybackSession
 from sim.robot import SENSOR_SITES
-from sim.workpieces import make_builtin
+from sim.parts.workpieces import make_builtin
 
 PLAYBACK_FORMAT = "contour-teach/playback@1"
 

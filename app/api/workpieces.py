@@ -15,12 +15,12 @@ from starlette.concurrency import run_in_threadpool
 from starlette.datastructures import UploadFile
 from starlette.formparsers import MultiPartException, MultiPartParser
 
-from app.documents import DocumentError, clean_name
-from app.downloads import content_disposition, safe_filename
-from app.session_manager import LIVE_STATES
-from app.store import Program
+from app.store.documents import DocumentError, clean_name
+from app.store.downloads import content_disposition, safe_filename
+from app.sessions.manager import LIVE_STATES
+from app.store.database import Program
 from sim.config import ConfigError, Placement
-from sim.user_mesh import FILE_TYPES, UNITS_TO_MM, MeshError, load_user_mesh
+from sim.parts.user_mesh import FILE_TYPES, UNITS_TO_MM, MeshError, load_user_mesh
 
 router = APIRouter(prefix="/workpieces", tags=["workpieces"])
 

@@ -9,11 +9,11 @@ import time
 import uuid
 from typing import Any, Callable
 
-from app.geometry import line_of, resolve_line, true_contour_mm
+from app.parts.geometry import line_of, resolve_line, true_contour_mm
 from sim.config import ConfigError, TeachConfig
 from sim.metrics import tracking_metrics
 from sim.teach import TeachFault, TeachSession
-from sim.workpieces import make_builtin
+from sim.parts.workpieces import make_builtin
 
 log = logging.getLogger(__name__)
 
@@ -353,7 +353,7 @@ class SessionManager:
         wid = first.workpiece_id
         known = self._workpiece_lookup(wid) if self._workpiece_lookup is not None else None
         if known is None and (self._workpiece_lookup is not None or wid not in self.workpiece_ids):
-            # TeachConfig leaves the catalogue to sim.workpieces; say it here as the engine would.
+            # TeachConfig leaves the catalogue to sim.parts.workpieces; say it here as the engine would.
             raise ConfigError("workpiece_id", f"unknown workpiece {wid!r}; GET /api/workpieces lists them "
                                               f"(built-ins: {self.workpiece_ids})")
         if known is not None and known.kind == "upload":

@@ -7,7 +7,7 @@ import json
 import sys
 from pathlib import Path
 
-from app.cli_teach import _T, add_run_arguments, prepare_run
+from app.cli.teach import _T, add_run_arguments, prepare_run
 
 
 def add_scan_parser(subparsers: argparse._SubParsersAction) -> None:

@@ -7,10 +7,10 @@ import os
 import sys
 from pathlib import Path
 
-from app.cli_export import add_export_parser
-from app.cli_scan import add_scan_parser
-from app.cli_study import add_study_parser
-from app.cli_teach import add_teach_parser
+from app.cli.export import add_export_parser
+from app.cli.scan import add_scan_parser
+from app.cli.study import add_study_parser
+from app.cli.teach import add_teach_parser
 
 
 def _serve(args: argparse.Namespace) -> int:
@@ -18,7 +18,7 @@ def _serve(args: argparse.Namespace) -> int:
 
     from app.main import create_app
     from app.settings import Settings
-    from app.viewer_proxy import WS_MAX_SIZE
+    from app.viewer.proxy import WS_MAX_SIZE
 
     # Flags override CONTOUR_TEACH_* variables, which override the defaults.
     overrides = {k: v for k, v in (("host", args.host), ("port", args.port), ("data_dir", args.data_dir)) if v is not None}

@@ -8,11 +8,11 @@ from fastapi import APIRouter, Depends, HTTPException, Query, Request, Response
 from pydantic import BaseModel, ConfigDict, Field
 from starlette.concurrency import run_in_threadpool
 
-from app.documents import MAX_DOCUMENT_BYTES, DocumentError, check_document, clean_name, default_name, parse_document
-from app.downloads import FORMATS, content_disposition, render
-from app.playback_runs import PlaybackRefused, start_playback
-from app.session_manager import SessionManager, json_safe
-from app.store import Program, ProgramNotFound, Store
+from app.store.documents import MAX_DOCUMENT_BYTES, DocumentError, check_document, clean_name, default_name, parse_document
+from app.store.downloads import FORMATS, content_disposition, render
+from app.sessions.playback_runs import PlaybackRefused, start_playback
+from app.sessions.manager import SessionManager, json_safe
+from app.store.database import Program, ProgramNotFound, Store
 
 router = APIRouter(prefix="/programs", tags=["programs"])
 

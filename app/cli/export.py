@@ -16,8 +16,8 @@ def _fail(message: str) -> int:
 
 
 def _export(args: argparse.Namespace) -> int:
-    from app.documents import DocumentError, parse_document
-    from app.downloads import render
+    from app.store.documents import DocumentError, parse_document
+    from app.store.downloads import render
 
     source = Path(args.source)
     if source.is_file():
@@ -28,7 +28,7 @@ def _export(args: argparse.Namespace) -> int:
         name = source.stem
     elif _PROGRAM_ID.fullmatch(args.source):
         from app.settings import Settings
-        from app.store import DB_FILE, ProgramNotFound, Store
+        from app.store.database import DB_FILE, ProgramNotFound, Store
 
         settings = Settings(**({"data_dir": args.data_dir} if args.data_dir is not None else {}))
         if settings.database_url is None and not (settings.data_dir / DB_FILE).is_file():

@@ -30,7 +30,7 @@ import numpy as np
 import trimesh
 import viser
 
-from app.geometry import line_of, ray_mesh_hit_mm, true_contour_mm
+from app.parts.geometry import line_of, ray_mesh_hit_mm, true_contour_mm
 from sim.robot import GROUP_TABLE, TCP_SITE, build_scene, home_data
 
 log = logging.getLogger(__name__)

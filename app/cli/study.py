@@ -7,7 +7,7 @@ import csv
 import sys
 from pathlib import Path
 
-from app.cli_teach import add_run_arguments, prepare_run
+from app.cli.teach import add_run_arguments, prepare_run
 from sim.config import ConfigError
 
 

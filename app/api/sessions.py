@@ -10,7 +10,7 @@ from fastapi import APIRouter, Depends, Request, Response
 from fastapi.sse import EventSourceResponse, ServerSentEvent
 from pydantic import BaseModel, ConfigDict, Field
 
-from app.session_manager import TERMINAL_STATES, ManagedSession, SessionManager
+from app.sessions.manager import TERMINAL_STATES, ManagedSession, SessionManager
 
 router = APIRouter(prefix="/sessions", tags=["sessions"])
 

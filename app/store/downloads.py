@@ -7,7 +7,7 @@ import unicodedata
 from dataclasses import dataclass
 from typing import Any
 
-from sim.export import CSV_COLUMNS, to_csv, to_json, to_vplus
+from sim.exports.formats import CSV_COLUMNS, to_csv, to_json, to_vplus
 
 FORMATS = ("json", "csv", "vplus")
 _EXTENSION = {"json": "json", "csv": "csv", "vplus": "pg"}  # .pg: V+ program files on Adept controllers

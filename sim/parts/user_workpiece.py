@@ -7,8 +7,8 @@ from pathlib import Path
 import numpy as np
 
 from sim.config import Placement
-from sim.user_mesh import FILE_TYPES, LoadedMesh, MeshError, VerticalRays, load_user_mesh, place_on_table, reach_problem
-from sim.workpieces import Workpiece
+from sim.parts.user_mesh import FILE_TYPES, LoadedMesh, MeshError, VerticalRays, load_user_mesh, place_on_table, reach_problem
+from sim.parts.workpieces import Workpiece
 
 
 def workpiece_from_mesh(loaded: LoadedMesh, placement: Placement, *, workpiece_id: str, name: str) -> Workpiece:

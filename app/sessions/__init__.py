@@ -1,0 +1,1 @@
+"""Live teaching and playback sessions: their threads, states and events."""

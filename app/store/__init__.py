@@ -1,0 +1,1 @@
+"""Stored programs and parts: the database, path documents and the files users download."""

@@ -1,0 +1,1 @@
+"""Taught paths written for other programs and controllers (JSON, CSV, V+)."""
