@@ -5,15 +5,9 @@ from __future__ import annotations
 import math
 from dataclasses import asdict, dataclass, field, fields, replace
 from typing import Any
+from sim.errors import ConfigError  # noqa: F401 (re-exported: raised here, imported from here)
 
 
-class ConfigError(ValueError):
-    """A parameter outside its allowed range; the message names the field and the range."""
-
-    def __init__(self, field_name: str, message: str):
-        super().__init__(f"{field_name}: {message}")
-        self.field = field_name
-        self.message = message
 
 
 # --- the robot: Adept Cobra s600 public figures (GUIDE §2) -------------------------------------

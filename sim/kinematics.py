@@ -16,10 +16,9 @@ import math
 import numpy as np
 
 from sim.config import COBRA_S600, RobotConfig
+from sim.errors import UnreachableError  # noqa: F401 (re-exported: raised here, imported from here)
 
 
-class UnreachableError(ValueError):
-    """A pose the arm cannot take; the message says which limit and by how much."""
 
 
 def wrap_deg(a: float) -> float:

@@ -15,6 +15,7 @@ import numpy as np
 
 from sim.config import COBRA_S600, PhysicsConfig, RobotConfig
 from sim.robot import joints_from_qpos, qpos_from_joints
+from sim.errors import SettleTimeout  # noqa: F401 (re-exported: raised here, imported from here)
 
 # Peak velocity and acceleration of the normalised profiles on [0, 1], per unit move and unit time:
 # quintic s = 10t^3 - 15t^4 + 6t^5 (smooth), cubic s = 3t^2 - 2t^3 (V+-style joint segments).
@@ -24,8 +25,6 @@ MIN_MOVE_S = 0.01
 FrameCallback = Callable[[float], None]
 
 
-class SettleTimeout(RuntimeError):
-    """The arm did not come to rest within the configured time."""
 
 
 def quintic(tau: np.ndarray) -> np.ndarray:

@@ -19,13 +19,12 @@ from sim.kinematics import UnreachableError, fk, ik
 from sim.motion import ArmDriver, PROFILES, move_duration_s
 from sim.robot import build_scene, home_data, qpos_from_joints
 from sim.parts.workpieces import Workpiece, make_builtin
+from sim.errors import PlaybackError  # noqa: F401 (re-exported: raised here, imported from here)
 
 PLAYBACK_MODES = ("joint", "linear")
 APPRO_MM = 50.0
 
 
-class PlaybackError(ValueError):
-    """A document that cannot be played back; the message says why."""
 
 
 def workpiece_for(doc: dict[str, Any]) -> Workpiece:

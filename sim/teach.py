@@ -31,17 +31,11 @@ from sim.robot import GROUP_WORKPIECE, SENSOR_SITES, build_scene, home_data
 from sim.sensors import ProximitySwitch
 from sim.transforms import compose, drive_transform, pose_of, t4, tool_transform, trans, workobject_frame
 from sim.parts.workpieces import Workpiece, make_builtin
+from sim.errors import TeachFault  # noqa: F401 (re-exported: raised here, imported from here)
 
 PATH_FORMAT = "contour-teach/path@1"
 
 
-class TeachFault(RuntimeError):
-    """The session stopped itself: `kind` is clearance, unreachable, max_steps or settle."""
-
-    def __init__(self, kind: str, message: str):
-        super().__init__(f"{kind}: {message}")
-        self.kind = kind
-        self.message = message
 
 
 class TeachSession:
