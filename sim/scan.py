@@ -12,10 +12,23 @@ from typing import Any, Callable
 
 import numpy as np
 
-from sim.config import TeachConfig
+from sim.config import PathConfig, TeachConfig
 from sim.metrics import tracking_metrics
 from sim.teach import TeachSession
 from sim.parts.workpieces import Workpiece, make_builtin
+
+
+def line_offsets_mm(lines: int, spacing_mm: float) -> list[float]:
+    """Offsets [mm] of `lines` parallel lines `spacing_mm` apart, centred on the base line."""
+    return [(k - (lines - 1) / 2.0) * spacing_mm for k in range(lines)]
+
+
+def shifted_path(path: PathConfig, part: Workpiece, offset_mm: float) -> PathConfig:
+    """The teaching line moved `offset_mm` across its direction of travel (start and yaw made explicit)."""
+    start, yaw = part.line_of(path.start_mm, path.yaw_deg)
+    across = np.array([-math.sin(math.radians(yaw)), math.cos(math.radians(yaw))])
+    s0 = np.asarray(start, dtype=float) + offset_mm * across
+    return dataclasses.replace(path, start_mm=(float(s0[0]), float(s0[1])), yaw_deg=float(yaw))
 
 
 def scan(base: TeachConfig, lines: int, spacing_mm: float, workpiece: Workpiece | None = None,
@@ -26,13 +39,10 @@ def scan(base: TeachConfig, lines: int, spacing_mm: float, workpiece: Workpiece 
     if not 0.1 <= spacing_mm <= 100.0:
         raise ValueError(f"spacing_mm {spacing_mm} out of range; allowed 0.1 to 100")
     part = workpiece if workpiece is not None else make_builtin(base.workpiece_id, base.placement)
-    start, yaw = part.line_of(base.path.start_mm, base.path.yaw_deg)
-    across = np.array([-math.sin(math.radians(yaw)), math.cos(math.radians(yaw))])
     points, per_line, all_knots = [], [], []
-    for k in range(lines):
-        offset = (k - (lines - 1) / 2.0) * spacing_mm
-        s0 = np.asarray(start, dtype=float) + offset * across
-        path = dataclasses.replace(base.path, start_mm=(float(s0[0]), float(s0[1])), yaw_deg=float(yaw))
+    for k, offset in enumerate(line_offsets_mm(lines, spacing_mm)):
+        path = shifted_path(base.path, part, offset)
+        s0 = path.start_mm
         doc = TeachSession(dataclasses.replace(base, path=path), workpiece=part).run()
         knots = doc["knots"]
         all_knots += knots

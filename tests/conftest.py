@@ -1,4 +1,6 @@
-"""Shared fixtures: a started app on a temporary data dir."""
+"""Shared fixtures: a started app on a temporary data dir; one local Ray for the session."""
+
+import os
 
 import pytest
 from fastapi.testclient import TestClient
@@ -12,3 +14,26 @@ def live_client(tmp_path_factory):
     """A TestClient whose lifespan has run (store, catalogue, sessions, viewer), shared by a module."""
     with TestClient(create_app(Settings(data_dir=tmp_path_factory.mktemp("data")))) as client:
         yield client
+
+
+def require(what: str, how: str) -> None:
+    """In CI a missing service fails the test (never a skip counted as a pass); elsewhere it skips."""
+    message = f"{what} is not available ({how})"
+    if os.environ.get("CI"):
+        pytest.fail(message)
+    pytest.skip(message)
+
+
+@pytest.fixture(scope="session")
+def local_ray():
+    """A real local Ray (2 CPUs, no dashboard) for the whole test session; its GCS address."""
+    try:
+        import ray
+    except ImportError:
+        require("Ray", "pip install -e '.[cluster]'; `make test` installs it")
+    context = ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False, logging_level="warning",
+                       object_store_memory=100 * 1024 * 1024)
+    try:
+        yield context.address_info["gcs_address"]
+    finally:
+        ray.shutdown()

@@ -143,6 +143,21 @@ class WorkpieceLibrary:
         self.mesh_path(wid).unlink(missing_ok=True)
         return tomb
 
+    def source(self, wid: str) -> "PartSource":
+        """A stored part as a study ships it to its workers: the STL as stored, with its placement.
+
+        Reads the files, not the catalogue: the CLI uses it without building every stored part."""
+        from sim.studies.parts import PartSource
+
+        try:
+            record = json.loads(self._sidecar(wid).read_text("utf-8"))
+            stl = self.mesh_path(wid).read_bytes()
+        except (OSError, ValueError) as exc:
+            raise LookupError(f"no stored part {wid!r} in {self.dir} ({exc.__class__.__name__})") from None
+        p = record["placement"]
+        placement = Placement(x_mm=float(p["x_mm"]), y_mm=float(p["y_mm"]), yaw_deg=float(p["yaw_deg"]))
+        return PartSource.mesh(wid, str(record["name"]), stl, "stl", placement=placement, max_faces=_RELOAD_MAX_FACES)
+
     def tombstone(self, wid: str) -> dict[str, Any] | None:
         """The record of a deleted part, or None."""
         if not ID_RE.match(wid):
