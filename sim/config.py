@@ -48,6 +48,8 @@ COBRA_S600 = RobotConfig()
 SDD_RANGE_MM = (1.0, 5.0)
 DX_RANGE_MM = (5.0, 40.0)
 SR_RANGE_MM = (5.0, 30.0)
+SEARCH_TOL_RANGE_MM = (0.005, 1.0)
+CHORD_TOL_RANGE_MM = (0.02, 5.0)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -100,7 +102,10 @@ class PathConfig:
     """The line to teach along. start_mm: where the contour starts (x, y on the table; None = the
     workpiece's own start); yaw_deg: direction of travel in the X-Y plane (None = the workpiece's);
     length_mm: contour length; margin_mm: skipped at both ends; step_mm: None = SDD;
-    approach_height_mm: TCP height above the table where the approach starts (None = part top + SR + 20)."""
+    approach_height_mm: TCP height above the table where the approach starts (None = part top + SR + 20);
+    search_tol_mm: the bracket a vertical search narrows sensor 1's switching height to (a knot is
+    `measured` when its station's height is bracketed this finely); chord_tol_mm: how far
+    adaptive_search lets the polyline through the knots leave the contour."""
 
     start_mm: tuple[float, float] | None = None
     yaw_deg: float | None = None
@@ -110,6 +115,8 @@ class PathConfig:
     approach_height_mm: float | None = None
     max_steps: int = 400
     min_clearance_mm: float = 1.0
+    search_tol_mm: float = 0.05
+    chord_tol_mm: float = 0.1
 
     def validate(self) -> "PathConfig":
         if self.start_mm is not None:
@@ -128,6 +135,8 @@ class PathConfig:
             _check_range("path.approach_height_mm", self.approach_height_mm, (5.0, 220.0))
         _check_range("path.max_steps", self.max_steps, (1, 5000))
         _check_range("path.min_clearance_mm", self.min_clearance_mm, (0.0, 10.0))
+        _check_range("path.search_tol_mm", self.search_tol_mm, SEARCH_TOL_RANGE_MM)
+        _check_range("path.chord_tol_mm", self.chord_tol_mm, CHORD_TOL_RANGE_MM)
         return self
 
 

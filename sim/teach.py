@@ -11,7 +11,12 @@ for); `joints` [j1_deg, j2_deg, j3_mm, j4_deg]; `s1`, `s2` read at rest at the k
 `s2_v` in volts); `mode`, the move that brought the tool there (approach / descend / flat /
 ascend); `drive` and `t4` (4x4); `slope` and `slope_deg` of the segment from the previous knot;
 `surface_z_mm` = TCP z minus the sensing stand-off SR (sensor 1 switches on when the surface is SR
-below its face, the TCP), the traced height z_i; `truth_z_mm` (w_i) and `error_mm` (eps_i = w_i - z_i).
+below its face, the TCP), the traced height z_i; `truth_z_mm` (w_i) and `error_mm` (eps_i = w_i - z_i);
+`measured`: sensor 1's switching height at this station is bracketed within path.search_tol_mm by the
+readings taken there (S1 on at the knot, off at most that much higher), and `bound_min_mm` /
+`bound_max_mm`: what those readings establish about the surface height under sensor 1 (z - SR of the
+highest height read on, and of the lowest read off above it; null = no bound on that side);
+`bearing_deg`: where sensor 2 pointed about sensor 1, relative to travel (J4 turns it).
 """
 
 from __future__ import annotations
@@ -22,14 +27,15 @@ from typing import Any, Callable
 import mujoco
 import numpy as np
 
-from sim.algorithms import make_algorithm
+from sim.algorithms import Observation, Setup, make_algorithm
 from sim.config import COBRA_S600, TeachConfig
 from sim.kinematics import UnreachableError, fk, ik
-from sim.metrics import tracking_metrics
+from sim.metrics import measured_metrics, tracking_metrics
 from sim.motion import ArmDriver, SettleTimeout
 from sim.robot import GROUP_WORKPIECE, SENSOR_SITES, build_scene, home_data
 from sim.sensors import ProximitySwitch
-from sim.transforms import compose, drive_transform, pose_of, t4, tool_transform, trans, workobject_frame
+from sim.transforms import compose, drive_transform, pose_of, rot_z, t4, tool_transform, trans, travel_drive, \
+    workobject_frame
 from sim.parts.workpieces import Workpiece, make_builtin
 from sim.errors import TeachFault  # noqa: F401 (re-exported: raised here, imported from here)
 
@@ -51,7 +57,6 @@ class TeachSession:
         self.data = home_data(self.model)
         self.driver = ArmDriver(self.model, self.data, config.physics)
         self.on_frame = on_frame
-        self.algorithm = make_algorithm(config.algorithm)
         rng = np.random.default_rng(config.seed)
         preset = tool.sensor_preset
         self.switches = (ProximitySwitch(tool.sr_mm, preset, rng),
@@ -66,6 +71,10 @@ class TeachSession:
         self.p = trans(path.margin_mm, 0.0, self.approach_z_mm)  # P(0), the TCP in the path frame
         self._p_knot = self.p.copy()  # P at the last knot (P(0) before the first)
         self.travel_mm = path.length_mm - 2.0 * path.margin_mm
+        # The algorithm is built from the controller's settings alone and is then fed Observations:
+        # it never holds the session, the part or the MuJoCo model.
+        self.algorithm = make_algorithm(config.algorithm, Setup.of(self.config))
+        self._reads: dict[float, list[tuple[float, bool]]] = {}  # station -> (commanded z, S1) at rest
         self.phase = "start"  # start -> approach -> follow -> done
         self.mode = "approach"
         self.s1 = self.s2 = False
@@ -118,9 +127,12 @@ class TeachSession:
         return self.document()
 
     def metrics(self) -> dict[str, Any]:
+        """Eq. 15-16 over every knot as the paper computes them, and the measured knots' own figures."""
         k = self.knots
-        return tracking_metrics([q["truth_z_mm"] for q in k], [q["surface_z_mm"] for q in k],
-                                [q["s_mm"] for q in k])
+        truth, traced, s = [q["truth_z_mm"] for q in k], [q["surface_z_mm"] for q in k], [q["s_mm"] for q in k]
+        return {**tracking_metrics(truth, traced, s),
+                **measured_metrics(s, traced, truth, [q["measured"] for q in k], self.truth_along_path_mm,
+                                   self.travel_mm)}
 
     def document(self) -> dict[str, Any]:
         """The path document: the one format for the CLI, the API and the exports."""
@@ -184,27 +196,37 @@ class TeachSession:
                 self.phase = "follow"
                 return self._record(t4m, "approach")
             return None
-        move = self.algorithm.next_move(self.s1, self.s2, self.step_mm)
+        move = self.algorithm.next_move(self.observation())
         if move.forward_mm > 0.0 and \
                 self.p[0, 3] + move.forward_mm > self.config.path.margin_mm + self.travel_mm + 1e-9:
             self.phase = "done"
             return None
-        d = drive_transform(move.forward_mm, move.up_mm)
-        if move.forward_mm != 0.0 or move.up_mm != 0.0:
-            t4m = self._execute(d)
+        d = travel_drive(self.bearing_deg, move.forward_mm, move.up_mm, move.turn_deg)
+        if move.forward_mm != 0.0 or move.up_mm != 0.0 or move.turn_deg != 0.0:
+            t4m = self._execute(d, move.turn_deg)
             self._read_sensors()
         else:  # a knot recorded where the tool already is: no motion
             t4m = t4(self.c_wo, self.p, d, self.tool_t)
         self.mode = move.mode
         return self._record(t4m, move.mode) if move.record else None
 
-    def _execute(self, d: np.ndarray, initial: bool = False) -> np.ndarray:
+    @property
+    def bearing_deg(self) -> float:
+        """Where sensor 2 points about sensor 1 now (commanded), relative to travel [deg]."""
+        return math.degrees(math.atan2(self.p[1, 0], self.p[0, 0]))
+
+    def observation(self) -> Observation:
+        """What the controller has now: the switches read at rest and the pose it commanded."""
+        return Observation(s1=bool(self.s1), s2=bool(self.s2), along_mm=float(self.p[0, 3]),
+                           z_mm=float(self.p[2, 3]), bearing_deg=self.bearing_deg)
+
+    def _execute(self, d: np.ndarray, turn_deg: float = 0.0, initial: bool = False) -> np.ndarray:
         """Compose D onto P, check clearance, solve IK for T4 and move there under physics."""
         p_next = compose(self.p, d)
         t4m = t4(self.c_wo, self.p, d, self.tool_t)
         tcp_world = self.c_wo @ p_next
         if not initial:
-            self._check_clearance(self.c_wo @ self.p, tcp_world)
+            self._check_clearance(self.c_wo @ self.p, tcp_world, turn_deg)
         try:
             q = ik(pose_of(t4m), self.driver.joints(), COBRA_S600)
         except UnreachableError as e:
@@ -230,6 +252,26 @@ class TeachSession:
         d1, d2 = self.ranges_mm()
         self.s1 = self.switches[0].read(d1)
         self.s2 = self.switches[1].read(d2)
+        self._reads.setdefault(self._station_key(), []).append((float(self.p[2, 3]), bool(self.s1)))
+
+    def _station_key(self) -> float:
+        """Sensor 1's station along the line (a turn about sensor 1 keeps it)."""
+        return round(float(self.p[0, 3]), 6)
+
+    def _station_bracket(self) -> tuple[bool, float | None, float | None]:
+        """(measured, bound_min_mm, bound_max_mm) of the surface under sensor 1 from this station's reads.
+
+        Measured: S1 was read on at the commanded height here and off at most search_tol_mm higher."""
+        reads = self._reads.get(self._station_key(), [])
+        z = float(self.p[2, 3])
+        sr, tol = self.config.tool.sr_mm, self.config.path.search_tol_mm
+        on = [h for h, state in reads if state]
+        lo = max(on) if on else None
+        off = [h for h, state in reads if not state and (lo is None or h > lo)]
+        hi = min(off) if off else None
+        measured = (any(abs(h - z) <= 1e-6 for h in on) and
+                    any(z < h <= z + tol + 1e-6 for h, state in reads if not state))
+        return measured, None if lo is None else lo - sr, None if hi is None else hi - sr
 
     def jog_to(self, x_mm: float, y_mm: float, z_mm: float, yaw_deg: float) -> tuple[bool, bool]:
         """Move the TCP to a pose under physics (like jogging from a pendant) and read both sensors at rest."""
@@ -239,18 +281,22 @@ class TeachSession:
         self._read_sensors()
         return self.s1, self.s2
 
-    def _check_clearance(self, tcp_from: np.ndarray, tcp_to: np.ndarray) -> None:
+    def _check_clearance(self, tcp_from: np.ndarray, tcp_to: np.ndarray, turn_deg: float = 0.0) -> None:
         """Fault before a sensor face would come within min_clearance_mm of the part.
 
         The workpiece has no collision (its convex hull would be wrong), so we look ourselves: vertical
-        rays from high above each sensor's face disc, at the target and half-way, onto the part only."""
+        rays from high above each sensor's face disc, at the target and half-way, onto the part only;
+        along a turn about sensor 1 (J4) every 10 deg of it, sensor 2 sweeping its arc."""
         tool = self.config.tool
         limit = self.config.path.min_clearance_mm
         r = tool.sensor_radius_mm
         offsets = [(0, 0), (r, 0), (-r, 0), (0, r), (0, -r)]
         worst = (math.inf, None)
-        for frac in (0.5, 1.0):
+        n = max(2, math.ceil(abs(turn_deg) / 10.0))
+        for frac in ((0.5, 1.0) if turn_deg == 0.0 else np.arange(1, n + 1) / n):
             tcp = tcp_from + frac * (tcp_to - tcp_from)
+            if turn_deg != 0.0:  # turn the start's rotation part of the way: a lerp of matrices is no rotation
+                tcp[:3, :3] = (tcp_from @ rot_z(frac * turn_deg))[:3, :3]
             for k, ahead in enumerate((0.0, tool.dx_mm)):
                 for ox, oy in offsets:
                     local = np.array([ahead + ox, oy, 0.0, 1.0])
@@ -294,6 +340,7 @@ class TeachSession:
             slope = (z - prev["z_mm"]) / ds if abs(ds) > 1e-9 else math.copysign(math.inf, z - prev["z_mm"])
         else:
             slope = 0.0
+        measured, bound_min, bound_max = self._station_bracket()
         knot = {
             "i": len(self.knots), "s_mm": s,
             "x_mm": x, "y_mm": y, "z_mm": z, "yaw_deg": yaw,
@@ -307,6 +354,8 @@ class TeachSession:
             "slope": float(slope) if math.isfinite(slope) else None,
             "slope_deg": float(math.degrees(math.atan(slope))) if math.isfinite(slope) else 90.0,
             "surface_z_mm": surface, "truth_z_mm": truth, "error_mm": truth - surface,
+            "measured": measured, "bound_min_mm": bound_min, "bound_max_mm": bound_max,
+            "bearing_deg": self.bearing_deg,
             "t_s": self.time_s,
         }
         self.knots.append(knot)

@@ -34,6 +34,13 @@ def drive_transform(forward_mm: float, up_mm: float, dtheta_deg: float = 0.0) ->
     return rot_z(dtheta_deg) @ trans(forward_mm, 0.0, up_mm)
 
 
+def travel_drive(bearing_deg: float, forward_mm: float, up_mm: float, turn_deg: float = 0.0) -> np.ndarray:
+    """D(i+1) for a tool turned bearing_deg about the TCP from the direction of travel: move forward along
+    the line (not the tool's x) and up, then turn by turn_deg. P Rz(-b) Trans Rz(b + turn) keeps the TCP on
+    the line whatever the bearing; with bearing and turn 0 it is exactly drive_transform(forward, up)."""
+    return rot_z(-bearing_deg) @ trans(forward_mm, 0.0, up_mm) @ rot_z(bearing_deg + turn_deg)
+
+
 def workobject_frame(start_xy_mm: tuple[float, float], yaw_deg: float) -> np.ndarray:
     """C_workobject: the path frame in the base frame."""
     return trans(start_xy_mm[0], start_xy_mm[1], 0.0) @ rot_z(yaw_deg)

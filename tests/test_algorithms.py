@@ -4,7 +4,7 @@ import math
 
 import pytest
 
-from sim.algorithms import DualSensorLogic
+from sim.algorithms import DualSensorLogic, Observation, Setup
 from sim.config import TeachConfig, ToolConfig
 from sim.teach import TeachSession
 from sim.parts.workpieces import plate_profile, profile_workpiece
@@ -17,7 +17,15 @@ def decide_over(slope_deg: float, s1_distance_mm: float):
     plate = profile_workpiece("plate", plate_profile(20.0, slope_deg))
     session = TeachSession(TeachConfig(), workpiece=plate)
     s1, s2 = session.jog_to(X, 0.0, 20.0 + s1_distance_mm, 0.0)
-    return (s1, s2), DualSensorLogic().next_move(s1, s2, TOOL.sdd_mm)
+    return (s1, s2), table1(TOOL.sdd_mm).next_move(_seen(s1, s2))
+
+
+def table1(step_mm: float) -> DualSensorLogic:
+    return DualSensorLogic(Setup.of(TeachConfig.from_dict({"path": {"step_mm": step_mm}})))
+
+
+def _seen(s1: bool, s2: bool) -> Observation:
+    return Observation(s1=s1, s2=s2, along_mm=0.5, z_mm=40.0, bearing_deg=0.0)
 
 
 def test_flat_plate_goes_flat():
@@ -47,7 +55,7 @@ def test_steeply_rising_plate_with_only_sensor2_on_ascends():
 
 
 def test_table1_truth_table():
-    logic = DualSensorLogic()
-    assert {(a, b): logic.next_move(a, b, 2.0).mode for a in (False, True) for b in (False, True)} == {
+    logic = table1(2.0)
+    assert {(a, b): logic.next_move(_seen(a, b)).mode for a in (False, True) for b in (False, True)} == {
         (False, False): "descend", (True, False): "flat", (True, True): "ascend", (False, True): "ascend"}
-    assert math.isclose(logic.next_move(False, False, 2.0).forward_mm, 2.0)
+    assert math.isclose(logic.next_move(_seen(False, False)).forward_mm, 2.0)

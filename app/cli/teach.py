@@ -127,6 +127,10 @@ class _ProgressBar:
             self.stream.write("\n")
 
 
+def _num(v, digits: int = 4) -> str:
+    return "-" if v is None or v != v else f"{v:.{digits}f}"
+
+
 def summary_table(doc: dict) -> str:
     m = doc["metrics"]
     rows = [
@@ -137,6 +141,12 @@ def summary_table(doc: dict) -> str:
         ("mean of e [mm]", f"{m['mean_mm']:.4f}", "-"),
         ("rms of e [mm]", f"{m['rms_mm']:.4f}", "-"),
         ("max |e| [mm]", f"{m['max_abs_mm']:.4f}", "-"),
+    ]
+    rows += [
+        ("measured knots", f"{m['measured_n']}", "S1's switching height bracketed within search_tol_mm"),
+        ("rms / max |e|, measured [mm]", f"{_num(m['measured_rms_mm'])} / {_num(m['measured_max_abs_mm'])}", "-"),
+        ("chord max [mm]", _num(m["chord_max_mm"]), "true profile to the polyline through measured knots"),
+        ("coverage", _num(m["coverage"], 3), "measured span / (length - 2 margin)"),
     ]
     follow = [k for k in doc["knots"] if k["mode"] != "approach"]
     if follow and len(follow) < len(doc["knots"]):

@@ -1,49 +1,8 @@
-"""Teaching algorithms: from the two digital sensor outputs to the next move (Table 1 first; pluggable).
-
-An algorithm sees only what the real controller sees: the two switch states read at rest after each
-move. It answers with the next move in the path frame and whether the pose reached is a knot.
-"""
+"""edge_search: Table 1's stations, each searched vertically for sensor 1's switching height."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-from typing import Protocol
-
-
-@dataclass(frozen=True)
-class Move:
-    """One move of the follow phase, in the path frame: forward along travel, up (negative = down) [mm].
-
-    record: the pose reached is a knot (Table 1 records every move; a search records only its result)."""
-
-    mode: str  # descend | flat | ascend (the knot's label), or probe for an unrecorded search move
-    forward_mm: float
-    up_mm: float
-    record: bool = True
-
-
-class Algorithm(Protocol):
-    """Decides the next move from the sensors read at rest."""
-
-    def next_move(self, s1: bool, s2: bool, step_mm: float) -> Move: ...
-
-
-class DualSensorLogic:
-    """The paper's Table 1.
-
-    S1=0, S2=0 -> descend (down step, forward step)
-    S1=1, S2=0 -> flat    (forward step)
-    S1=1, S2=1 -> ascend  (up step, forward step)
-    S1=0, S2=1 -> ascend. The paper leaves it undefined; the leading sensor 2 seeing the part nearer
-    than the trailing sensor 1 means the contour rises ahead, so climbing is the safe answer.
-    """
-
-    def next_move(self, s1: bool, s2: bool, step_mm: float) -> Move:
-        if s2:
-            return Move("ascend", step_mm, step_mm)
-        if s1:
-            return Move("flat", step_mm, 0.0)
-        return Move("descend", step_mm, -step_mm)
+from sim.algorithms.base import Move, Observation, Setup
 
 
 class EdgeSearch:
@@ -58,10 +17,12 @@ class EdgeSearch:
     knot where it is, as Table 1 would. Costs several moves per knot instead of one.
     """
 
+    summary = "beyond the paper: searches sensor 1's switching height at every Table-1 station (~4x the moves)"
     climb_steps = 2.0
 
-    def __init__(self, tol_mm: float = 0.05, max_probes: int = 16):
-        self.tol_mm = tol_mm
+    def __init__(self, setup: Setup, max_probes: int = 16):
+        self.step_mm = setup.step_mm
+        self.tol_mm = setup.search_tol_mm
         self.max_probes = max_probes
         self._z = 0.0  # TCP height relative to where the follow phase began [mm]
         self._knot_z: list[float] = []  # heights of the recorded knots, same reference
@@ -79,7 +40,8 @@ class EdgeSearch:
         self._z += up_mm
         return Move("probe", forward_mm, up_mm, record=False)
 
-    def next_move(self, s1: bool, s2: bool, step_mm: float) -> Move:
+    def next_move(self, obs: Observation) -> Move:
+        s1, s2, step_mm = obs.s1, obs.s2, self.step_mm
         if self._need_forward:
             self._need_forward = False
             self._new_station()
@@ -126,10 +88,3 @@ class EdgeSearch:
         dz = target - prev
         mode = "ascend" if dz > 0.25 * step_mm else "descend" if dz < -0.25 * step_mm else "flat"
         return Move(mode, 0.0, up, record=True)
-
-
-ALGORITHMS: dict[str, type] = {"dual_sensor": DualSensorLogic, "edge_search": EdgeSearch}
-
-
-def make_algorithm(name: str) -> Algorithm:
-    return ALGORITHMS[name]()
