@@ -8,18 +8,16 @@ from contextlib import asynccontextmanager
 from pathlib import Path
 from typing import Any
 
-from fastapi import FastAPI, Request
-from fastapi.exceptions import RequestValidationError
-from fastapi.responses import JSONResponse
+from fastapi import FastAPI
 from fastapi.staticfiles import StaticFiles
 
-from app.api import health, programs, sessions, workpieces
+from app.api import errors, health, programs, sessions, workpieces
 from app.api import viewer as viewer_api
-from app.sessions.manager import SessionError, SessionManager
+from app.sessions.manager import SessionManager
 from app.settings import Settings
 from app.store.database import Store
 from app.parts.library import WorkpieceLibrary
-from sim.config import ConfigError, TeachConfig
+from sim.config import TeachConfig
 from sim.parts.workpieces import builtin_workpieces
 
 log = logging.getLogger(__name__)
@@ -83,26 +81,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         lifespan=lifespan,
     )
 
-    @app.exception_handler(SessionError)
-    async def _session_error(_: Request, exc: SessionError) -> JSONResponse:
-        return JSONResponse({"detail": exc.message}, status_code=exc.status)
-
-    @app.exception_handler(ConfigError)
-    async def _config_error(_: Request, exc: ConfigError) -> JSONResponse:
-        # The engine's message names the field and its allowed range; pass it on verbatim.
-        return JSONResponse({"detail": str(exc)}, status_code=422)
-
-    @app.exception_handler(RequestValidationError)
-    async def _validation_error(_: Request, exc: RequestValidationError) -> JSONResponse:
-        # FastAPI's list of errors, plus one sentence a person can read ("path.length_mm: ...").
-        errors = exc.errors()
-        words = "; ".join(
-            f"{'.'.join(str(p) for p in e.get('loc', ()) if p != 'body') or 'body'}: {e.get('msg', 'invalid')}"
-            for e in errors
-        )
-        safe = [{k: v for k, v in e.items() if k in ("loc", "msg", "type")} for e in errors]
-        return JSONResponse({"detail": words, "errors": safe}, status_code=422)
-
+    errors.install(app)
     for router in (health.router, sessions.router, workpieces.router):
         app.include_router(router, prefix="/api")
     app.include_router(programs.router, prefix="/api")

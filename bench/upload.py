@@ -61,7 +61,10 @@ def _inline_scene(mesh_mm, maxhullvert: int | None, contype: int = 0):
 
 def pipeline(data: bytes) -> dict:
     """bytes -> validated mesh -> placed -> MuJoCo model -> ray grid + a first batch of rays; stage times [s]."""
-    from sim.parts.user_mesh import VerticalRays, load_user_mesh, place_on_table, reach_problem
+    from sim.parts.mesh_loading import load_user_mesh
+    from sim.parts.mesh_placement import place_on_table
+    from sim.parts.rays import VerticalRays
+    from sim.parts.reach import reach_problem
 
     t = {}
     t0 = time.perf_counter()
@@ -98,7 +101,7 @@ def child(path: str) -> None:
     import mujoco  # noqa: F401  imports are paid before the baseline
     import trimesh  # noqa: F401
 
-    import sim.parts.user_mesh  # noqa: F401
+    import sim.parts.mesh_loading  # noqa: F401
 
     with open(path, "rb") as f:
         data = f.read()
@@ -119,7 +122,8 @@ def child(path: str) -> None:
 
 
 def compile_comparison(data: bytes) -> dict:
-    from sim.parts.user_mesh import load_user_mesh, place_on_table
+    from sim.parts.mesh_loading import load_user_mesh
+    from sim.parts.mesh_placement import place_on_table
 
     placed = place_on_table(load_user_mesh(data, "stl").mesh, 350.0, 0.0, 0.0)
     res = {}
@@ -143,7 +147,7 @@ def trimesh_ray_speed(data: bytes) -> str:
     """trimesh's own ray engine, when its optional back ends are importable (not project dependencies)."""
     import trimesh
 
-    from sim.parts.user_mesh import load_user_mesh
+    from sim.parts.mesh_loading import load_user_mesh
 
     mesh = load_user_mesh(data, "stl").mesh
     xs = np.linspace(-40.0, 40.0, N_RAYS)

@@ -30,6 +30,17 @@ class RobotConfig:
     # Accelerations are not on the sheet: we let each joint reach full speed in 0.15 s.
     accel_time_s: float = 0.15
 
+    @property
+    def reach_mm(self) -> float:
+        """Farthest the flange gets from the base axis: both links stretched out."""
+        return self.link1_mm + self.link2_mm
+
+    @property
+    def inner_reach_mm(self) -> float:
+        """Nearest the flange gets to the base axis: link 2 folded back to the J2 limit."""
+        fold = math.radians(self.j2_limit_deg)
+        return math.sqrt(self.link1_mm**2 + self.link2_mm**2 + 2 * self.link1_mm * self.link2_mm * math.cos(fold))
+
     def joint_limits(self) -> list[tuple[float, float]]:
         """Joint ranges in the units above: deg, deg, mm, deg."""
         return [

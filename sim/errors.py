@@ -37,3 +37,27 @@ class TeachFault(ContourTeachError, RuntimeError):
 
 class PlaybackError(ContourTeachError, ValueError):
     """A document that cannot be played back; the message says why."""
+
+
+class MeshError(ContourTeachError, ValueError):
+    """A user mesh the engine refuses; `message` says what is wrong with it and how to fix it."""
+
+    def __init__(self, message: str):
+        super().__init__(message)
+        self.message = message
+
+
+class MeshTooLarge(MeshError):
+    """The mesh file is bigger than the byte limit it was given."""
+
+
+class MeshFormatUnsupported(MeshError):
+    """Not a file type the engine reads: an unknown type, an archive, or content of another container."""
+
+
+class MeshInvalid(MeshError):
+    """A file of a supported type whose content is no usable part (empty, broken, too many faces, wrong size, flat)."""
+
+
+class PartOutOfReach(MeshError):
+    """A part placed so that some of its footprint is outside the annulus the arm can reach."""

@@ -63,18 +63,19 @@ def limit_violation(q: np.ndarray, robot: RobotConfig = COBRA_S600, tol: float =
 
 def ik_solutions(pose: np.ndarray, q_ref: np.ndarray | None = None,
                  robot: RobotConfig = COBRA_S600) -> list[np.ndarray]:
-    """Both elbow solutions for a flange pose (limits not checked); J4 taken nearest q_ref's J4.
+    """Both elbow solutions for a flange pose (joint limits not checked); J4 taken nearest q_ref's J4.
 
-    Raises UnreachableError when the point is outside the annulus the two links can span."""
+    Raises UnreachableError when the point is outside the annulus the arm reaches
+    (robot.inner_reach_mm to robot.reach_mm: inside it both elbows are past the J2 limit)."""
     x, y, z, yaw = (float(v) for v in pose)
     l1, l2 = robot.link1_mm, robot.link2_mm
     r = math.hypot(x, y)
-    if r > l1 + l2:
-        raise UnreachableError(f"({x:.3f}, {y:.3f}) mm is {r - (l1 + l2):.3f} mm beyond the arm's reach "
-                               f"of {l1 + l2:g} mm")
-    if r < abs(l1 - l2):
-        raise UnreachableError(f"({x:.3f}, {y:.3f}) mm is {abs(l1 - l2) - r:.3f} mm inside the arm's "
-                               f"inner reach of {abs(l1 - l2):g} mm")
+    if r > robot.reach_mm:
+        raise UnreachableError(f"({x:.3f}, {y:.3f}) mm is {r - robot.reach_mm:.3f} mm beyond the arm's reach "
+                               f"of {robot.reach_mm:g} mm")
+    if r < robot.inner_reach_mm:
+        raise UnreachableError(f"({x:.3f}, {y:.3f}) mm is {robot.inner_reach_mm - r:.3f} mm inside the arm's "
+                               f"inner reach of {robot.inner_reach_mm:.1f} mm (J2 limit)")
     c2 = np.clip((r * r - l1 * l1 - l2 * l2) / (2 * l1 * l2), -1.0, 1.0)
     q4_ref = 0.0 if q_ref is None else float(q_ref[3])
     out = []

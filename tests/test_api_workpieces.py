@@ -17,7 +17,7 @@ from hypothesis import strategies as st
 from app.parts.geometry import ray_mesh_hit_mm
 from app.main import create_app
 from app.settings import Settings
-from sim.parts.user_mesh import FILE_TYPES
+from sim.parts.mesh_formats import FILE_TYPES
 from sim.parts.workpieces import extrude_profile, make_builtin
 from tests.api_helpers import teach, wait_done
 

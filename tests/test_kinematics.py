@@ -86,3 +86,16 @@ def test_j1_limit_is_named():
 def test_limit_violation_none_inside():
     assert limit_violation(np.array([0.0, 0.0, 100.0, 0.0])) is None
     assert "J2" in limit_violation(np.array([0.0, 151.0, 100.0, 0.0]))
+
+
+def test_ik_and_the_part_footprint_share_one_reach_annulus():
+    # between the links' fold (50 mm) and the J2 limit's inner radius (162.6 mm) no pose is reachable,
+    # and both the IK and the footprint check say so with the robot configuration's figure
+    from sim.parts.reach import reach_problem
+
+    r = 0.5 * (abs(COBRA_S600.link1_mm - COBRA_S600.link2_mm) + COBRA_S600.inner_reach_mm)
+    with pytest.raises(UnreachableError, match=r"inner reach of 162\.6 mm"):
+        ik(np.array([r, 0.0, 100.0, 0.0]))
+    assert "162.6 mm" in reach_problem([[r, -1.0, 0.0], [r + 2.0, 1.0, 10.0]])
+    ik(np.array([COBRA_S600.inner_reach_mm + 0.01, 0.0, 200.0, 0.0]))  # just outside: reachable
+    assert reach_problem([[COBRA_S600.inner_reach_mm + 0.01, 0.0, 0.0], [COBRA_S600.reach_mm - 0.01, 0.0, 10.0]]) is None

@@ -1,4 +1,4 @@
-"""Tests for sim.parts.user_mesh: refusing bad uploads, loading good ones in mm, placement, reach, vertical rays."""
+"""Tests for sim.parts mesh modules: refusing bad uploads (typed errors), loading good ones in mm, placement, reach, vertical rays."""
 
 from __future__ import annotations
 
@@ -15,17 +15,13 @@ import trimesh
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from sim.parts.user_mesh import (
-    FILE_TYPES,
-    R_MIN_MM,
-    MeshError,
-    VerticalRays,
-    _flatten,
-    load_user_mesh,
-    place_on_table,
-    ray_heights_mm,
-    reach_problem,
-)
+from sim.config import COBRA_S600
+from sim.errors import MeshError, MeshFormatUnsupported, MeshInvalid, MeshTooLarge
+from sim.parts.mesh_formats import FILE_TYPES
+from sim.parts.mesh_loading import _flatten, load_user_mesh
+from sim.parts.mesh_placement import place_on_table
+from sim.parts.rays import VerticalRays, ray_heights_mm
+from sim.parts.reach import reach_problem
 
 # --------------------------------------------------------------------------------------------
 # helpers
@@ -98,19 +94,19 @@ def refused(data: bytes, file_type: str, **kw) -> MeshError:
 @pytest.mark.parametrize("file_type", FILE_TYPES)
 def test_empty_bytes_are_422(file_type):
     err = refused(b"", file_type)
-    assert err.status == 422 and "empty" in err.message
+    assert isinstance(err, MeshInvalid) and "empty" in err.message
 
 
 def test_whitespace_only_is_empty():
     err = refused(b"  \n\t ", "obj")
-    assert err.status == 422 and "empty" in err.message
+    assert isinstance(err, MeshInvalid) and "empty" in err.message
 
 
 @pytest.mark.parametrize("file_type", ["stl", "obj"])
 def test_random_garbage_is_422(file_type):
     rng = np.random.default_rng(1)
     err = refused(rng.integers(1, 256, 3000, dtype=np.uint8).tobytes(), file_type)
-    assert err.status == 422
+    assert isinstance(err, MeshInvalid)
     assert "no triangles" in err.message or "not a text OBJ" in err.message or "could not read" in err.message
 
 
@@ -120,19 +116,19 @@ def test_garbage_binary_stl_with_matching_size_is_422():
     body = rng.integers(0, 256, 3 * 50, dtype=np.uint8).tobytes()
     data = b"\0" * 80 + struct.pack("<I", 3) + body
     err = refused(data, "stl")
-    assert err.status == 422
+    assert isinstance(err, MeshInvalid)
 
 
 @pytest.mark.parametrize("file_type", ["glb", "ply"])
 def test_wrong_container_is_415(file_type):
     err = refused(export(box(), "stl"), file_type)
-    assert err.status == 415 and file_type.upper() in err.message and "magic" in err.message
+    assert isinstance(err, MeshFormatUnsupported) and file_type.upper() in err.message and "magic" in err.message
 
 
 @pytest.mark.parametrize("file_type", ["zip", "3mf", "gltf", "STL", "", "../stl"])
 def test_unknown_type_is_415(file_type):
     err = refused(export(box(), "stl"), file_type)
-    assert err.status == 415 and "unsupported file type" in err.message
+    assert isinstance(err, MeshFormatUnsupported) and "unsupported file type" in err.message
 
 
 def _zip_bytes() -> bytes:
@@ -145,12 +141,12 @@ def _zip_bytes() -> bytes:
 @pytest.mark.parametrize("file_type", FILE_TYPES)
 def test_zip_archive_is_415(file_type):
     err = refused(_zip_bytes(), file_type)
-    assert err.status == 415 and "zip" in err.message and "unpack" in err.message
+    assert isinstance(err, MeshFormatUnsupported) and "zip" in err.message and "unpack" in err.message
 
 
 def test_gzip_is_415():
     err = refused(gzip.compress(export(box(), "stl")), "stl")
-    assert err.status == 415 and "gzip" in err.message
+    assert isinstance(err, MeshFormatUnsupported) and "gzip" in err.message
 
 
 def test_tar_is_415():
@@ -163,7 +159,7 @@ def test_tar_is_415():
         info.size = len(payload)
         t.addfile(info, io.BytesIO(payload))
     err = refused(buf.getvalue(), "obj")
-    assert err.status == 415 and "tar" in err.message
+    assert isinstance(err, MeshFormatUnsupported) and "tar" in err.message
 
 
 def _instanced_glb(n_instances: int, subdivisions: int = 2) -> bytes:
@@ -186,7 +182,7 @@ def test_glb_instancing_a_mesh_2000_times_is_refused_before_flattening():
     data = _instanced_glb(2000)  # 320 faces x 2000 = 640k > 500k
     assert len(data) < 600_000  # a small file ...
     err = refused(data, "glb")  # ... that would flatten into 640k faces
-    assert err.status == 422
+    assert isinstance(err, MeshInvalid)
     assert "640,000" in err.message and "instanced" in err.message and "500,000" in err.message
 
 
@@ -200,7 +196,7 @@ def test_scene_graph_instances_are_counted_before_flattening():
     assert len(scene.geometry) == 1 and len(scene.graph.nodes_geometry) == 2000
     with pytest.raises(MeshError) as info:
         _flatten(scene, 500_000, [])
-    assert info.value.status == 422 and "640,000" in info.value.message and "instances" in info.value.message
+    assert isinstance(info.value, MeshInvalid) and "640,000" in info.value.message and "instances" in info.value.message
 
 
 def test_glb_with_node_of_two_parents_is_refused():
@@ -211,7 +207,7 @@ def test_glb_with_node_of_two_parents_is_refused():
         h["scenes"] = [{"nodes": [0, 1]}]
 
     err = refused(rebuild_glb(data, dag), "glb")
-    assert err.status == 422 and "tree" in err.message
+    assert isinstance(err, MeshInvalid) and "tree" in err.message
 
 
 def test_glb_with_external_buffer_is_refused():
@@ -219,7 +215,7 @@ def test_glb_with_external_buffer_is_refused():
         h["buffers"] = [{"uri": "../../etc/passwd", "byteLength": 100}]
 
     err = refused(rebuild_glb(export(box(), "glb"), external), "glb")
-    assert err.status == 422 and "external" in err.message
+    assert isinstance(err, MeshInvalid) and "external" in err.message
 
 
 @pytest.mark.parametrize("bad", ["nan", "inf", "-inf"])
@@ -229,7 +225,7 @@ def test_nan_vertex_in_ascii_stl_is_422(bad):
     i = next(k for k, line in enumerate(lines) if line.strip().startswith("vertex"))
     lines[i] = f"vertex {bad} 0 0"
     err = refused("\n".join(lines).encode(), "stl")
-    assert err.status == 422 and "NaN or infinite" in err.message
+    assert isinstance(err, MeshInvalid) and "NaN or infinite" in err.message
 
 
 def test_nan_vertex_in_obj_is_422():
@@ -237,71 +233,71 @@ def test_nan_vertex_in_obj_is_422():
     i = text.index("\nv ")
     text = text[: i + 1] + "v nan 1 2\n" + text[i + 1 :]
     err = refused(text.encode(), "obj")
-    assert err.status == 422 and "NaN" in err.message
+    assert isinstance(err, MeshInvalid) and "NaN" in err.message
 
 
 def test_obj_face_index_out_of_range_is_422():
     data = b"v 0 0 0\nv 10 0 0\nv 0 10 0\nv 0 0 10\nf 1 2 3\nf 1 2 40\n"
     err = refused(data, "obj")
-    assert err.status == 422
+    assert isinstance(err, MeshInvalid)
 
 
 @pytest.mark.parametrize("file_type", FILE_TYPES)
 def test_over_face_cap_is_422(file_type):
     sphere = trimesh.creation.icosphere(subdivisions=4, radius=30.0)  # 5120 faces
     err = refused(export(sphere, file_type), file_type, max_faces=5000)
-    assert err.status == 422 and "5,120" in err.message and "5,000" in err.message and "decimate" in err.message
+    assert isinstance(err, MeshInvalid) and "5,120" in err.message and "5,000" in err.message and "decimate" in err.message
 
 
 @pytest.mark.parametrize("file_type", FILE_TYPES)
 def test_too_small_is_422(file_type):
     err = refused(export(box(2, 3, 4), file_type), file_type)
-    assert err.status == 422 and "too small" in err.message and "5 mm" in err.message
+    assert isinstance(err, MeshInvalid) and "too small" in err.message and "5 mm" in err.message
 
 
 def test_too_small_in_mm_hints_at_metres():
     err = refused(export(box(0.2, 0.1, 0.05), "stl"), "stl")
-    assert err.status == 422 and "too small" in err.message and "units=m" in err.message and "200 mm" in err.message
+    assert isinstance(err, MeshInvalid) and "too small" in err.message and "units=m" in err.message and "200 mm" in err.message
 
 
 def test_too_large_is_422():
     err = refused(export(box(700, 40, 30), "stl"), "stl")
-    assert err.status == 422 and "too large" in err.message and "600 mm" in err.message
+    assert isinstance(err, MeshInvalid) and "too large" in err.message and "600 mm" in err.message
 
 
 def test_metres_of_a_mm_file_hint_at_mm():
     err = refused(export(box(60, 40, 30), "stl"), "stl", units="m")
-    assert err.status == 422 and "too large" in err.message and "units=mm" in err.message
+    assert isinstance(err, MeshInvalid) and "too large" in err.message and "units=mm" in err.message
 
 
 def test_flat_mesh_is_422():
     plate = box(100, 100, 1)
     plate.vertices[:, 2] = 0.0
     err = refused(export(plate, "ply"), "ply")
-    assert err.status == 422 and "flat" in err.message
+    assert isinstance(err, MeshInvalid) and "flat" in err.message
 
 
 def test_three_vertices_is_422():
     data = b"v 0 0 0\nv 10 0 0\nv 0 10 0\nf 1 2 3\n"
     err = refused(data, "obj")
-    assert err.status == 422 and ("4 distinct vertices" in err.message or "flat" in err.message)
+    assert isinstance(err, MeshInvalid) and ("4 distinct vertices" in err.message or "flat" in err.message)
 
 
 @pytest.mark.parametrize("units", ["inch", "cm", "MM", ""])
 def test_bad_units_is_422(units):
     err = refused(export(box(), "stl"), "stl", units=units)
-    assert err.status == 422 and "units" in err.message and "'mm'" in err.message
+    assert isinstance(err, MeshInvalid) and "units" in err.message and "'mm'" in err.message
 
 
 def test_body_over_max_bytes_is_413():
     err = refused(export(box(), "stl"), "stl", max_bytes=100)
-    assert err.status == 413 and "limit" in err.message
+    assert isinstance(err, MeshTooLarge) and "limit" in err.message
 
 
 def test_ply_header_lying_about_counts_is_422():
     data = b"ply\nformat ascii 1.0\nelement vertex 999999999\nproperty float x\nproperty float y\nproperty float z\nend_header\n0 0 0\n"
     err = refused(data, "ply")
-    assert err.status == 422 and "too short" in err.message
+    assert isinstance(err, MeshInvalid) and "too short" in err.message
 
 
 # --------------------------------------------------------------------------------------------
@@ -383,7 +379,7 @@ def test_random_bytes_only_raise_mesh_error(file_type, data):
     try:
         lm = load_user_mesh(prefix + body, file_type)
     except MeshError as err:
-        assert err.status in (413, 415, 422) and err.message
+        assert isinstance(err, (MeshTooLarge, MeshFormatUnsupported, MeshInvalid)) and err.message
     else:  # a random mesh that passes must still honour the contract
         assert lm.faces > 0 and np.isfinite(lm.mesh.vertices).all()
 
@@ -416,7 +412,7 @@ def test_place_on_table_rotation_direction():
 
 
 def test_inner_radius_matches_the_arm():
-    assert R_MIN_MM == pytest.approx(162.6, abs=0.1)
+    assert COBRA_S600.inner_reach_mm == pytest.approx(162.6, abs=0.1)
 
 
 def test_reach_inside_annulus_is_ok():
@@ -436,7 +432,7 @@ def test_reach_corner_beyond_600_mm():
 
 def test_reach_too_close_to_the_base():
     msg = reach_problem([[100, -20, 0], [200, 20, 30]])
-    assert msg and "165" in msg and "away" in msg
+    assert msg and "162.6" in msg and "away" in msg
 
 
 def test_reach_footprint_over_the_base():

@@ -7,7 +7,8 @@ import pytest
 
 from sim.config import Placement, TeachConfig
 from sim.teach import TeachSession
-from sim.parts.user_mesh import MeshError, load_user_mesh
+from sim.errors import PartOutOfReach
+from sim.parts.mesh_loading import load_user_mesh
 from sim.parts.user_workpiece import workpiece_from_mesh
 from sim.parts.workpieces import extrude_profile, make_builtin
 
@@ -65,6 +66,6 @@ def test_concave_groove_depth_within_the_methods_error():
 
 
 def test_out_of_reach_placement_is_refused():
-    with pytest.raises(MeshError) as e:
+    with pytest.raises(PartOutOfReach) as e:
         upload(groove_block(), Placement(x_mm=590.0, y_mm=0.0))
-    assert e.value.status == 422 and "reach" in e.value.message
+    assert "reach" in e.value.message

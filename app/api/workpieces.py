@@ -20,7 +20,8 @@ from app.store.downloads import content_disposition, safe_filename
 from app.sessions.manager import LIVE_STATES
 from app.store.database import Program
 from sim.config import ConfigError, Placement
-from sim.parts.user_mesh import FILE_TYPES, UNITS_TO_MM, MeshError, load_user_mesh
+from sim.parts.mesh_formats import FILE_TYPES
+from sim.parts.mesh_loading import UNITS_TO_MM, load_user_mesh
 
 router = APIRouter(prefix="/workpieces", tags=["workpieces"])
 
@@ -213,11 +214,9 @@ async def upload(request: Request) -> dict[str, Any]:
         loaded = load_user_mesh(data, file_type, units=units, max_faces=settings.max_faces, max_bytes=max_bytes)
         return request.app.state.library.add(loaded, placement, name)
 
-    try:
-        # Parsing, placing, the ray grid and the file writes are CPU and disk work: off the event loop.
-        workpiece, record = await run_in_threadpool(build)
-    except MeshError as exc:
-        raise HTTPException(exc.status, exc.message) from None
+    # Parsing, placing, the ray grid and the file writes are CPU and disk work: off the event loop.
+    # A refused mesh raises the engine's MeshError kind, which app/api/errors.py answers.
+    workpiece, record = await run_in_threadpool(build)
     request.app.state.workpieces[workpiece.id] = workpiece
     return {"id": workpiece.id, "name": workpiece.name, "faces": record["faces"],
             "bounds_mm": _bounds_mm(workpiece), "warnings": record["warnings"], **{

@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 
 from sim.config import Placement
-from sim.parts.user_mesh import LoadedMesh, MeshError, load_user_mesh
+from sim.parts.mesh_loading import LoadedMesh, load_user_mesh
 from sim.parts.user_workpiece import workpiece_from_mesh
 from sim.parts.workpieces import Workpiece
 
@@ -106,7 +106,7 @@ class WorkpieceLibrary:
     # --- changes --------------------------------------------------------------------------------
 
     def add(self, loaded: LoadedMesh, placement: Placement, name: str) -> tuple[Workpiece, dict[str, Any]]:
-        """Place, persist and return the new part; MeshError (422) if placed out of reach, and then nothing is written."""
+        """Place, persist and return the new part; PartOutOfReach if placed out of reach, and then nothing is written."""
         wid = new_id()
         # The stored STL holds float32 vertices: round to float32 now, so the part taught right after
         # the upload is bit-for-bit the part rebuilt from the file after a restart.
@@ -154,4 +154,4 @@ class WorkpieceLibrary:
             return None
 
 
-__all__ = ["ID_RE", "MeshError", "WorkpieceLibrary", "new_id"]
+__all__ = ["ID_RE", "WorkpieceLibrary", "new_id"]

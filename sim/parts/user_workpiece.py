@@ -7,19 +7,22 @@ from pathlib import Path
 import numpy as np
 
 from sim.config import Placement
-from sim.parts.user_mesh import FILE_TYPES, LoadedMesh, MeshError, VerticalRays, load_user_mesh, place_on_table, reach_problem
+from sim.errors import MeshFormatUnsupported
+from sim.parts.mesh_formats import FILE_TYPES
+from sim.parts.mesh_loading import LoadedMesh, load_user_mesh
+from sim.parts.mesh_placement import place_on_table
+from sim.parts.rays import VerticalRays
+from sim.parts.reach import check_reach
 from sim.parts.workpieces import Workpiece
 
 
 def workpiece_from_mesh(loaded: LoadedMesh, placement: Placement, *, workpiece_id: str, name: str) -> Workpiece:
-    """Place a validated mesh on the table; MeshError(422) when the placed part is out of reach.
+    """Place a validated mesh on the table; PartOutOfReach when the placed part is out of reach.
 
     The true height w(x, y) is the highest hit of a vertical ray on the placed mesh; where the ray
     misses the part the sensors see the table, so the truth there is 0."""
     placed = place_on_table(loaded.mesh, placement.x_mm, placement.y_mm, placement.yaw_deg)
-    problem = reach_problem(placed.bounds)
-    if problem is not None:
-        raise MeshError(422, problem)
+    check_reach(placed.bounds)
     rays = VerticalRays(placed)
 
     def height_fn(x, y):
@@ -40,7 +43,7 @@ def workpiece_from_file(path: Path, *, units: str = "mm", placement: Placement =
     """A local mesh file (the CLI's --workpiece path/to/part.stl); the type comes from the extension."""
     file_type = path.suffix.lower().lstrip(".")
     if file_type not in FILE_TYPES:
-        raise MeshError(415, f"{path.name}: unknown mesh type {path.suffix!r}; use one of "
-                             f"{', '.join('.' + t for t in FILE_TYPES)}")
+        raise MeshFormatUnsupported(f"{path.name}: unknown mesh type {path.suffix!r}; use one of "
+                                    f"{', '.join('.' + t for t in FILE_TYPES)}")
     loaded = load_user_mesh(path.read_bytes(), file_type, units=units)
     return workpiece_from_mesh(loaded, placement, workpiece_id=loaded.sha256[:12], name=path.stem)
