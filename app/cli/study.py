@@ -79,7 +79,7 @@ def add_study_parser(subparsers: argparse._SubParsersAction) -> None:
 def part_sources(names: list[str], args: argparse.Namespace, placement):
     """PartSources for the command line's parts: built-ins, mesh files, folders of meshes, stored ids."""
     from app.parts.library import ID_RE, WorkpieceLibrary
-    from sim.parts.user_mesh import FILE_TYPES
+    from sim.parts.mesh_formats import FILE_TYPES
     from sim.parts.workpieces import builtin_ids
     from sim.studies.parts import PartSource
 

@@ -51,7 +51,7 @@ class PartSource:
         """The placed workpiece (MeshError when a mesh is unreadable or out of reach)."""
         if self.mesh_bytes is None:
             return make_builtin(self.key, self.placement)
-        from sim.parts.user_mesh import load_user_mesh
+        from sim.parts.mesh_loading import load_user_mesh
         from sim.parts.user_workpiece import workpiece_from_mesh
 
         loaded = load_user_mesh(self.mesh_bytes, self.file_type, units=self.units, max_faces=self.max_faces)
