@@ -22,6 +22,7 @@ teach: setup
 
 test: setup
 	bash scripts/ensure-chromium
+	bash scripts/ensure-postgresql
 	$(BIN)/python -m pytest -q
 
 bench: setup

@@ -37,3 +37,28 @@ def local_ray():
         yield context.address_info["gcs_address"]
     finally:
         ray.shutdown()
+
+
+@pytest.fixture(scope="session")
+def postgres_server():
+    """A real PostgreSQL server started for this test session and stopped after it."""
+    from tests.postgres import PostgresServer
+
+    try:
+        import psycopg  # noqa: F401
+        server = PostgresServer()
+    except (ImportError, FileNotFoundError) as exc:
+        require("PostgreSQL", f"{exc}; `make test` installs it")
+    server.start()
+    try:
+        yield server
+    finally:
+        server.stop()
+
+
+@pytest.fixture(params=["sqlite", "postgresql"])
+def database_url(request, tmp_path):
+    """Each store test twice: on an SQLite file (None: the data dir's default) and on a fresh PostgreSQL database."""
+    if request.param == "sqlite":
+        return None
+    return request.getfixturevalue("postgres_server").new_database()

@@ -17,7 +17,7 @@ from pathlib import Path
 import httpx
 import pytest
 
-from app.store.database import DB_FILE
+from app.store.database import DB_FILE, Store
 
 BURST = 400  # requests in the burst (bounded: loopback only, a few seconds at most)
 KILL_AFTER = 60  # acknowledged programs before the SIGKILL
@@ -30,9 +30,11 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
-def start_server(data_dir: Path, log: Path) -> tuple[subprocess.Popen, str]:
+def start_server(data_dir: Path, log: Path, database_url: str | None = None) -> tuple[subprocess.Popen, str]:
     port = free_port()
     env = {k: v for k, v in os.environ.items() if not k.startswith("CONTOUR_TEACH_")}
+    if database_url is not None:
+        env["CONTOUR_TEACH_DATABASE_URL"] = database_url
     exe = Path(sys.executable).with_name("contour-teach")  # the console script, as a user starts it
     cmd = [str(exe)] if exe.is_file() else [sys.executable, "-m", "app.cli"]
     proc = subprocess.Popen(
@@ -74,9 +76,10 @@ def servers():
             proc.wait(5)
 
 
-def test_every_acknowledged_program_survives_kill_9(tmp_path, servers):
+def test_every_acknowledged_program_survives_kill_9(tmp_path, servers, database_url):
+    """On SQLite (WAL) and on PostgreSQL: what the server answered 201 for is there after kill -9."""
     data_dir, log = tmp_path / "data", tmp_path / "server.log"
-    proc, base = start_server(data_dir, log)
+    proc, base = start_server(data_dir, log, database_url)
     servers.append(proc)
 
     # One finished teaching run to save again and again, and its document to import.
@@ -123,7 +126,7 @@ def test_every_acknowledged_program_survives_kill_9(tmp_path, servers):
     assert set(statuses) == {201}, f"answers other than 201 during the burst: {sorted(set(statuses))}"
     assert len(statuses) < BURST // 2, "the server kept answering after SIGKILL"
 
-    proc2, base2 = start_server(data_dir, log)
+    proc2, base2 = start_server(data_dir, log, database_url)
     servers.append(proc2)
     with httpx.Client(base_url=base2, timeout=10.0) as c:
         missing = [pid for pid in acked if c.get(f"/api/programs/{pid}").status_code != 200]
@@ -136,9 +139,16 @@ def test_every_acknowledged_program_survives_kill_9(tmp_path, servers):
         print(f"\nacknowledged {len(acked)}, found {len(acked) - len(missing)}, stored {stored}")
     stop(proc2)
 
-    db = sqlite3.connect(data_dir / DB_FILE)
-    try:
-        assert db.execute("PRAGMA integrity_check").fetchone()[0] == "ok"
-        assert db.execute("SELECT count(*) FROM program").fetchone()[0] == stored
-    finally:
-        db.close()
+    if database_url is None:
+        db = sqlite3.connect(data_dir / DB_FILE)
+        try:
+            assert db.execute("PRAGMA integrity_check").fetchone()[0] == "ok"
+            assert db.execute("SELECT count(*) FROM program").fetchone()[0] == stored
+        finally:
+            db.close()
+    else:
+        store = Store(database_url)
+        try:
+            assert store.count() == stored
+        finally:
+            store.close()

@@ -9,6 +9,8 @@ import math
 import re
 import sqlite3
 
+from sqlalchemy import text
+
 import pytest
 from fastapi.testclient import TestClient
 from hypothesis import example, given, settings as hsettings, strategies as st
@@ -24,6 +26,13 @@ from tests.api_helpers import teach, wait_done
 @pytest.fixture
 def client(tmp_path):
     with TestClient(create_app(Settings(data_dir=tmp_path))) as c:
+        yield c
+
+
+@pytest.fixture
+def store_client(tmp_path, database_url):
+    """The app on SQLite and, again, on a real PostgreSQL server (the store's tests run on both)."""
+    with TestClient(create_app(Settings(data_dir=tmp_path, database_url=database_url))) as c:
         yield c
 
 
@@ -43,7 +52,8 @@ def minimal_doc(**knot):
                       {"x_mm": 390.0, "y_mm": 5.0, "z_mm": 62.0, "yaw_deg": 10.0}]}
 
 
-def test_save_get_page_rename_delete(client):
+def test_save_get_page_rename_delete(store_client):
+    client = store_client
     session = teach(client)
     created = save(client, session["id"], "semicircle, paper run")
     assert created["knot_count"] == len(session["knots"]) > 10
@@ -169,7 +179,8 @@ BAD_BODIES = [
 
 
 @pytest.mark.parametrize(("body", "words"), BAD_BODIES, ids=range(len(BAD_BODIES)))
-def test_bad_documents_are_422_with_a_message_and_store_nothing(client, body, words):
+def test_bad_documents_are_422_with_a_message_and_store_nothing(store_client, body, words):
+    client = store_client
     before = total(client)
     r = client.post("/api/programs/import", content=body, headers={"content-type": "application/json"})
     assert r.status_code == 422, r.text
@@ -253,31 +264,77 @@ def test_playback_refusals(client):
     assert done["state"] == "done" and done["deviation"]["max_mm"] <= 0.1
 
 
-def test_restart_keeps_programs_and_schema_version(tmp_path):
-    with TestClient(create_app(Settings(data_dir=tmp_path))) as c:
+def test_restart_keeps_programs_and_schema_version(tmp_path, database_url):
+    settings = Settings(data_dir=tmp_path, database_url=database_url)
+    with TestClient(create_app(settings)) as c:
         pid = c.post("/api/programs/import", json=minimal_doc(), params={"name": "kept"}).json()["id"]
-    with TestClient(create_app(Settings(data_dir=tmp_path))) as c:
+    with TestClient(create_app(settings)) as c:
         got = c.get(f"/api/programs/{pid}")
         assert got.status_code == 200 and got.json()["name"] == "kept"
         assert got.json()["knots"] == minimal_doc()["knots"]
-    db = sqlite3.connect(tmp_path / DB_FILE)
+    store = Store.open(tmp_path, database_url)
     try:
-        assert db.execute("SELECT max(version) FROM schema_version").fetchone()[0] == SCHEMA_VERSION
-        assert db.execute("PRAGMA journal_mode").fetchone()[0] == "wal"
-        assert db.execute("PRAGMA integrity_check").fetchone()[0] == "ok"
+        assert store.schema_version() == SCHEMA_VERSION and store.count() == 1
+        assert store.migrate() == SCHEMA_VERSION  # again: nothing to do, nothing doubled
+        with store.engine.connect() as conn:
+            assert conn.execute(text("SELECT count(*) FROM schema_version")).scalar() == SCHEMA_VERSION
     finally:
-        db.close()
+        store.close()
+    if database_url is None:
+        db = sqlite3.connect(tmp_path / DB_FILE)
+        try:
+            assert db.execute("PRAGMA journal_mode").fetchone()[0] == "wal"
+            assert db.execute("PRAGMA integrity_check").fetchone()[0] == "ok"
+        finally:
+            db.close()
 
 
-def test_store_refuses_a_newer_schema_and_url_setting(tmp_path, monkeypatch):
-    store = Store.open(tmp_path)
+def test_migrations_from_each_version_and_at_once(tmp_path, database_url):
+    """A database left at any older version is brought up to date; several processes migrating at once agree."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    from app.store.database import MIGRATIONS
+
+    from sqlalchemy import MetaData, create_engine
+
+    from app.store.database import driver_url
+
+    url = driver_url(database_url or f"sqlite:///{tmp_path / 'm.db'}")
+    for upto in range(1, SCHEMA_VERSION):  # a database left by an older program, at version `upto`
+        engine = create_engine(url)
+        with engine.begin() as conn:
+            md = MetaData()
+            md.reflect(conn)
+            md.drop_all(conn)
+            conn.execute(text("CREATE TABLE schema_version (version INTEGER NOT NULL)"))
+            for version in range(1, upto + 1):
+                MIGRATIONS[version - 1](conn)
+                conn.execute(text("INSERT INTO schema_version (version) VALUES (:v)"), {"v": version})
+        engine.dispose()
+        store = Store(url)
+        try:
+            assert store.schema_version() == SCHEMA_VERSION
+            assert store.add("after upgrade", minimal_doc()).knot_count == 2
+        finally:
+            store.close()
+    with ThreadPoolExecutor(4) as pool:
+        stores = list(pool.map(lambda _: Store(url), range(4)))
+    try:
+        assert {s.schema_version() for s in stores} == {SCHEMA_VERSION} and len(MIGRATIONS) == SCHEMA_VERSION
+        with stores[0].engine.connect() as conn:
+            assert conn.execute(text("SELECT count(*) FROM schema_version")).scalar() == SCHEMA_VERSION
+    finally:
+        for s in stores:
+            s.close()
+
+
+def test_store_refuses_a_newer_schema_and_url_setting(tmp_path, monkeypatch, database_url):
+    store = Store.open(tmp_path, database_url)
+    with store.engine.begin() as conn:
+        conn.execute(text("INSERT INTO schema_version (version) VALUES (:v)"), {"v": SCHEMA_VERSION + 1})
     store.close()
-    db = sqlite3.connect(tmp_path / DB_FILE)
-    db.execute("INSERT INTO schema_version (version) VALUES (?)", (SCHEMA_VERSION + 1,))
-    db.commit()
-    db.close()
     with pytest.raises(RuntimeError, match="newer"):
-        Store.open(tmp_path)
+        Store.open(tmp_path, database_url)
     other = tmp_path / "elsewhere.db"
     monkeypatch.setenv("CONTOUR_TEACH_DATABASE_URL", f"sqlite:///{other}")
     s = Settings(data_dir=tmp_path / "unused")

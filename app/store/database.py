@@ -18,6 +18,8 @@ DB_FILE = "contour-teach.db"
 # How long a connection waits for another writer's lock before giving up [ms]. Writes here are one
 # small INSERT/UPDATE each (milliseconds), so 10 s only ever runs out if something is badly stuck.
 BUSY_TIMEOUT_MS = 10_000
+# PostgreSQL advisory lock held while migrating (any constant shared by every copy of the program).
+_MIGRATION_LOCK_KEY = 0x436F6E74  # "Cont"
 
 
 class ProgramNotFound(LookupError):
@@ -131,10 +133,19 @@ def _sqlite_engine(url: str) -> Engine:
     return engine
 
 
+def driver_url(url: str) -> str:
+    """postgresql://... means psycopg 3 (the driver installed), not SQLAlchemy's default psycopg2."""
+    for prefix in ("postgresql://", "postgres://"):
+        if url.startswith(prefix):
+            return "postgresql+psycopg://" + url[len(prefix):]
+    return url
+
+
 class Store:
     """Programs on one database: one transaction per operation, nothing half-written."""
 
     def __init__(self, url: str):
+        url = driver_url(url)
         self.url = url
         self.is_sqlite = url.startswith("sqlite")
         if self.is_sqlite:
@@ -142,7 +153,7 @@ class Store:
             self._writer = self.engine.execution_options(sqlite_begin="IMMEDIATE")
         else:
             # PostgreSQL & co.: their own transactions are real; READ COMMITTED is enough for
-            # single-row writes, and the version table is locked while migrating (see migrate).
+            # single-row writes, and migrations hold an advisory lock (see migrate).
             self.engine = create_engine(url, pool_pre_ping=True)
             self._writer = self.engine
         self.migrate()
@@ -176,9 +187,12 @@ class Store:
         """Bring the schema to SCHEMA_VERSION; safe when several processes start at once."""
         with self._writer.connect() as conn:
             with conn.begin():  # IMMEDIATE on SQLite: a second process waits here, then sees our version
-                conn.execute(text("CREATE TABLE IF NOT EXISTS schema_version (version INTEGER NOT NULL)"))
                 if not self.is_sqlite:
-                    conn.execute(text("LOCK TABLE schema_version IN EXCLUSIVE MODE"))
+                    # Before anything else: two PostgreSQL sessions running CREATE TABLE IF NOT EXISTS at
+                    # once both pass the check and one fails on the catalog's unique index (seen in
+                    # tests). A transaction-scoped advisory lock makes the second wait for the first.
+                    conn.execute(text("SELECT pg_advisory_xact_lock(:k)"), {"k": _MIGRATION_LOCK_KEY})
+                conn.execute(text("CREATE TABLE IF NOT EXISTS schema_version (version INTEGER NOT NULL)"))
                 current = conn.execute(text("SELECT max(version) FROM schema_version")).scalar() or 0
                 if current > SCHEMA_VERSION:
                     raise RuntimeError(
