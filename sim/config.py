@@ -143,6 +143,10 @@ class PhysicsConfig:
     settle_timeout_s: float = 0.5
 
 
+# A part's centre must lie this far from the robot axis [mm] so the whole part can be in reach.
+PLACEMENT_RADIUS_MM = (250.0, 550.0)
+
+
 @dataclass(frozen=True, kw_only=True)
 class Placement:
     """Where a built-in part's centre sits on the table and how it is turned [mm, deg]."""
@@ -156,9 +160,10 @@ class Placement:
         _check_range("placement.y_mm", self.y_mm, (-600.0, 600.0))
         _check_range("placement.yaw_deg", self.yaw_deg, (-360.0, 360.0))
         r = math.hypot(self.x_mm, self.y_mm)
-        if not 250.0 <= r <= 550.0:
+        lo, hi = PLACEMENT_RADIUS_MM
+        if not lo <= r <= hi:
             raise ConfigError("placement", f"the part's centre is {r:.1f} mm from the robot axis; place it "
-                              "250 to 550 mm away so the whole part is within the arm's reach")
+                              f"{lo:g} to {hi:g} mm away so the whole part is within the arm's reach")
         return self
 
 
