@@ -59,5 +59,16 @@ class MeshInvalid(MeshError):
     """A file of a supported type whose content is no usable part (empty, broken, too many faces, wrong size, flat)."""
 
 
-class PartOutOfReach(MeshError):
-    """A part placed so that some of its footprint is outside the annulus the arm can reach."""
+class MeshUnitsImplausible(MeshInvalid):
+    """A part too small or too large in the units given; `suggested_units` is a unit that fits, if any."""
+
+    def __init__(self, message: str, suggestion=None):
+        super().__init__(message)
+        self.suggestion = suggestion  # sim.parts.units.UnitSuggestion | None
+
+    def details(self) -> dict:
+        """Fields an answer carries beside the message, so a form can offer the other unit in one click."""
+        if self.suggestion is None:
+            return {"suggested_units": None, "suggested_extents_mm": None}
+        return {"suggested_units": self.suggestion.units,
+                "suggested_extents_mm": [float(v) for v in self.suggestion.extents_mm]}

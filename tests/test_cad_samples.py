@@ -11,7 +11,7 @@ import trimesh
 from sim.parts.cad_samples import SAMPLES
 from sim.parts.orientation import UP_AXES, auto_up_axis, file_from_table, table_from_file, turned
 from sim.parts.units import UNITS_TO_MM, suggest_units
-from sim.parts.user_mesh import ray_heights_mm
+from sim.parts.rays import ray_heights_mm
 
 
 @pytest.mark.parametrize("key", list(SAMPLES))

@@ -1,4 +1,4 @@
-"""Will a placed part fit the arm: the tool's height limit from the simulated robot, reach with a centre that fits."""
+"""Will a placed part fit the arm: the tool's height limit checked on the simulated robot; reach, by how much, and a centre that fits."""
 
 from __future__ import annotations
 
@@ -8,7 +8,8 @@ import mujoco
 import pytest
 
 from sim.config import COBRA_S600, Placement, ToolConfig
-from sim.parts.fit import height_problem, highest_surface_mm, reach_mm, reach_problem, tcp_top_mm
+from sim.parts.height_limit import height_problem, highest_surface_mm, tcp_top_mm
+from sim.parts.reach import fitting_centre, reach_problem
 from sim.robot import JOINTS, TCP_SITE, build_scene, home_data
 
 
@@ -44,9 +45,8 @@ def test_reach_inside_the_ring_is_fine():
 ])
 def test_out_of_reach_says_by_how_much_and_the_suggested_centre_fits(bounds):
     problem = reach_problem(bounds)
-    assert problem is not None and "mm" in problem.message
-    x, y = problem.suggested_xy_mm
-    assert f"x_mm={x:.1f}" in problem.message
+    x, y = fitting_centre(bounds)
+    assert problem is not None and f"x_mm={x:.1f}, y_mm={y:.1f}" in problem
     Placement(x_mm=x, y_mm=y).validate()
     (x0, y0, _), (x1, y1, _) = bounds
     cx, cy = (x0 + x1) / 2, (y0 + y1) / 2
@@ -55,11 +55,11 @@ def test_out_of_reach_says_by_how_much_and_the_suggested_centre_fits(bounds):
 
 
 def test_beyond_reach_by_the_right_amount():
-    msg = reach_problem([[222.2, -177.8, 0], [577.8, 177.8, 3]]).message
+    msg = reach_problem([[222.2, -177.8, 0], [577.8, 177.8, 3]])
     far = math.hypot(577.8, 177.8)
-    assert f"{far - reach_mm():.1f} mm beyond" in msg
+    assert f"{far - COBRA_S600.reach_mm:.1f} mm beyond" in msg
 
 
 def test_footprint_too_big_for_the_ring_says_so():
-    problem = reach_problem([[-300, -300, 0], [300, 300, 30]])
-    assert problem.suggested_xy_mm is None and "too big" in problem.message
+    bounds = [[-300, -300, 0], [300, 300, 30]]
+    assert fitting_centre(bounds) is None and "too big" in reach_problem(bounds)

@@ -257,7 +257,8 @@ def test_too_small_is_422(file_type):
 
 def test_too_small_in_mm_hints_at_metres():
     err = refused(export(box(0.2, 0.1, 0.05), "stl"), "stl")
-    assert isinstance(err, MeshInvalid) and "too small" in err.message and "units=m" in err.message and "200 mm" in err.message
+    assert isinstance(err, MeshInvalid) and "too small" in err.message and "units=m" in err.message
+    assert "200 x 100 x 50 mm" in err.message and err.details()["suggested_units"] == "m"
 
 
 def test_too_large_is_422():
@@ -283,7 +284,7 @@ def test_three_vertices_is_422():
     assert isinstance(err, MeshInvalid) and ("4 distinct vertices" in err.message or "flat" in err.message)
 
 
-@pytest.mark.parametrize("units", ["inch", "cm", "MM", ""])
+@pytest.mark.parametrize("units", ["inch", "km", "MM", ""])
 def test_bad_units_is_422(units):
     err = refused(export(box(), "stl"), "stl", units=units)
     assert isinstance(err, MeshInvalid) and "units" in err.message and "'mm'" in err.message

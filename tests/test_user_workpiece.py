@@ -4,12 +4,12 @@ import io
 
 import numpy as np
 import pytest
+import trimesh
 
 from sim.config import Placement, TeachConfig
 from sim.teach import TeachSession
-from sim.errors import PartOutOfReach
 from sim.parts.mesh_loading import load_user_mesh
-from sim.parts.user_workpiece import workpiece_from_mesh
+from sim.parts.user_workpiece import fit_warnings, workpiece_from_mesh
 from sim.parts.workpieces import extrude_profile, make_builtin
 
 GROOVE_DEPTH_MM = 10.0
@@ -65,7 +65,14 @@ def test_concave_groove_depth_within_the_methods_error():
     assert abs(traced.min() - truth.min()) <= sdd
 
 
-def test_out_of_reach_placement_is_refused():
-    with pytest.raises(PartOutOfReach) as e:
-        upload(groove_block(), Placement(x_mm=590.0, y_mm=0.0))
-    assert "reach" in e.value.message
+def test_out_of_reach_placement_warns_by_how_much_and_where_it_fits():
+    buf = io.BytesIO()
+    trimesh.creation.box(extents=[120.0, 40.0, 20.0]).export(buf, file_type="stl")
+    loaded = load_user_mesh(buf.getvalue(), "stl")
+    far = workpiece_from_mesh(loaded, Placement(x_mm=550.0, y_mm=0.0), workpiece_id="user", name="user part")
+    (warning,) = fit_warnings(far, loaded)
+    # the far corners at hypot(610, 20) are 10.3 mm beyond 600; 1 mm inside needs the centre at
+    # x <= sqrt(599^2 - 20^2) - 60 = 538.67, tried every 0.5 mm
+    assert "10.3 mm beyond" in warning and "x_mm=538.5, y_mm=0.0" in warning
+    near = workpiece_from_mesh(loaded, Placement(x_mm=400.0, y_mm=0.0), workpiece_id="user", name="user part")
+    assert fit_warnings(near, loaded) == []

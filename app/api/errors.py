@@ -11,14 +11,13 @@ from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 
 from app.sessions.manager import SessionError
-from sim.errors import ConfigError, MeshError, MeshFormatUnsupported, MeshInvalid, MeshTooLarge, PartOutOfReach
+from sim.errors import ConfigError, MeshError, MeshFormatUnsupported, MeshInvalid, MeshTooLarge
 
 # error class -> HTTP status. A new error kind gets one row here.
 STATUS: dict[type[Exception], int] = {
     ConfigError: 422,
     MeshError: 422,
     MeshInvalid: 422,
-    PartOutOfReach: 422,
     MeshFormatUnsupported: 415,
     MeshTooLarge: 413,
 }
@@ -31,7 +30,11 @@ def _message(exc: Exception) -> str:
 
 async def _answer(_: Request, exc: Exception) -> JSONResponse:
     status = next(STATUS[cls] for cls in type(exc).__mro__ if cls in STATUS)
-    return JSONResponse({"detail": _message(exc)}, status_code=status)
+    body = {"detail": _message(exc)}
+    details = getattr(exc, "details", None)
+    if callable(details):  # e.g. the unit a refused size suggests, for the page's one-click retry
+        body.update(details())
+    return JSONResponse(body, status_code=status)
 
 
 async def _session_error(_: Request, exc: SessionError) -> JSONResponse:

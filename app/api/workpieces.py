@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 from collections.abc import AsyncGenerator
 from pathlib import PurePosixPath
-from typing import Any
+from typing import Any, Literal
 
 from fastapi import APIRouter, HTTPException, Request, Response
 from pydantic import BaseModel, ConfigDict, Field
@@ -21,13 +21,17 @@ from app.sessions.manager import LIVE_STATES
 from app.store.database import Program
 from sim.config import ConfigError, Placement
 from sim.parts.mesh_formats import FILE_TYPES
-from sim.parts.mesh_loading import UNITS_TO_MM, load_user_mesh
+from sim.parts.mesh_loading import load_user_mesh
+from sim.parts.orientation import UP_AXIS_CHOICES, check_up_axis
+from sim.parts.reach import fitting_centre, reach_problem
+from sim.parts.units import UNITS_TO_MM, check_units
+from app.parts.library import stored_frame
 
 router = APIRouter(prefix="/workpieces", tags=["workpieces"])
 
 # Room for the form fields and multipart boundaries on top of the file itself [bytes].
 _FORM_OVERHEAD_BYTES = 64 * 1024
-_FIELDS = ("file", "name", "units", "x_mm", "y_mm", "yaw_deg", "file_type")
+_FIELDS = ("file", "name", "units", "up_axis", "x_mm", "y_mm", "yaw_deg", "file_type")
 # Placement bounds of the form fields (the engine's Placement adds the 250-550 mm radius rule).
 _PLACEMENT_RANGES = {"x_mm": (-600.0, 600.0, 400.0), "y_mm": (-600.0, 600.0, 0.0), "yaw_deg": (-360.0, 360.0, 0.0)}
 
@@ -42,7 +46,11 @@ _UPLOAD_BODY = {
                     "properties": {
                         "file": {"type": "string", "format": "binary", "description": "STL, OBJ, PLY or GLB"},
                         "name": {"type": "string", "description": "1 to 200 characters; empty = the file's name"},
-                        "units": {"type": "string", "enum": list(UNITS_TO_MM), "default": "mm"},
+                        "units": {"type": "string", "enum": list(UNITS_TO_MM), "default": "mm",
+                                  "description": "what the file's numbers are in (STL carries no units)"},
+                        "up_axis": {"type": "string", "enum": list(UP_AXIS_CHOICES), "default": "z",
+                                    "description": "the file's axis that points up (y for Y-up exports); "
+                                                   "auto lays the part on its largest flat side"},
                         "file_type": {"type": "string", "enum": list(FILE_TYPES),
                                       "description": "empty = from the uploaded file name's extension"},
                         "x_mm": {"type": "number", "default": 400, "description": "part centre x on the table [mm]"},
@@ -77,10 +85,18 @@ def _row(wp: Any) -> dict[str, Any]:
 def _detail(request: Request, wp: Any) -> dict[str, Any]:
     out = {**_row(wp), "faces": int(len(wp.mesh.faces)),
            "placement": {"x_mm": wp.placement.x_mm, "y_mm": wp.placement.y_mm, "yaw_deg": wp.placement.yaw_deg},
-           "warnings": []}
+           "warnings": [], "units": "mm", "up_axis": "z", "unit_suggestion": None, "suggested_placement": None}
     record = request.app.state.library.records.get(wp.id)
     if record is not None:
-        out.update(warnings=record["warnings"], source=record["source"], created_at=record["created_at"])
+        frame = stored_frame(record)
+        out.update(warnings=record["warnings"], source=record["source"], created_at=record["created_at"],
+                   units=frame["units"] if "frame" in record else record["source"]["units"],
+                   up_axis=frame["up_axis"], unit_suggestion=record.get("unit_suggestion"))
+        if reach_problem(wp.bounds_mm) is not None:
+            centre = fitting_centre(wp.bounds_mm)
+            # a centre that puts the whole footprint in reach, for the page's one-click re-place
+            out["suggested_placement"] = None if centre is None else {
+                "x_mm": round(centre[0], 1), "y_mm": round(centre[1], 1), "yaw_deg": wp.placement.yaw_deg}
     return out
 
 
@@ -198,8 +214,12 @@ async def upload(request: Request) -> dict[str, Any]:
             raise HTTPException(422, "file: missing; send the mesh as a file in the form field 'file'")
         file_type = _file_type(form, upload_file)
         units = str(form.get("units") or "mm").strip()
-        if units not in UNITS_TO_MM:
-            raise HTTPException(422, f"units: {units[:20]!r} is not known; give 'mm' (default) or 'm'")
+        up_axis = str(form.get("up_axis") or "z").strip()
+        try:
+            check_units(units)
+            check_up_axis(up_axis)
+        except ValueError as exc:
+            raise HTTPException(422, str(exc)) from None
         name = _name(form, upload_file)
         x, y, yaw = (_number(form, f) for f in ("x_mm", "y_mm", "yaw_deg"))
         try:
@@ -211,16 +231,15 @@ async def upload(request: Request) -> dict[str, Any]:
         await form_data.close()
 
     def build():
-        loaded = load_user_mesh(data, file_type, units=units, max_faces=settings.max_faces, max_bytes=max_bytes)
+        loaded = load_user_mesh(data, file_type, units=units, up_axis=up_axis, max_faces=settings.max_faces,
+                                max_bytes=max_bytes)
         return request.app.state.library.add(loaded, placement, name)
 
     # Parsing, placing, the ray grid and the file writes are CPU and disk work: off the event loop.
     # A refused mesh raises the engine's MeshError kind, which app/api/errors.py answers.
     workpiece, record = await run_in_threadpool(build)
     request.app.state.workpieces[workpiece.id] = workpiece
-    return {"id": workpiece.id, "name": workpiece.name, "faces": record["faces"],
-            "bounds_mm": _bounds_mm(workpiece), "warnings": record["warnings"], **{
-                k: v for k, v in _row(workpiece).items() if k not in ("id", "name", "bounds_mm")}}
+    return _detail(request, workpiece)
 
 
 # --- one part -------------------------------------------------------------------------------------
@@ -254,16 +273,66 @@ def delete_workpiece(workpiece_id: str, request: Request) -> dict[str, Any]:
     wp = _find(request, workpiece_id)
     if wp.kind != "upload":
         raise HTTPException(409, f"{wp.name!r} is a built-in part and cannot be deleted; only uploaded parts can")
+    kept = _refuse_if_used(request, workpiece_id, "deleted")
+    request.app.state.workpieces.pop(workpiece_id, None)
+    tomb = request.app.state.library.delete(workpiece_id, kept)
+    return {"id": workpiece_id, "name": tomb["name"], "deleted": True, "programs_kept": kept}
+
+
+class PlaceIn(BaseModel):
+    """How to read and place a stored upload again; a field left out keeps its current value."""
+
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
+    units: Literal[tuple(UNITS_TO_MM)] | None = Field(None, description="what the file's numbers are in")
+    up_axis: Literal[UP_AXIS_CHOICES] | None = Field(None, description="the file's axis that points up; auto = "
+                                                                        "its largest flat side down")
+    x_mm: float | None = Field(None, ge=-600.0, le=600.0, description="part centre x on the table [mm]")
+    y_mm: float | None = Field(None, ge=-600.0, le=600.0, description="part centre y on the table [mm]")
+    yaw_deg: float | None = Field(None, ge=-360.0, le=360.0, description="part rotation about Z [deg]")
+
+
+@router.patch("/{workpiece_id}")
+def place_again(workpiece_id: str, body: PlaceIn, request: Request) -> dict[str, Any]:
+    """Re-read a stored upload in other units, turned to another up axis, or placed elsewhere (same id, no new upload).
+
+    What the upload's warnings offer in one click (the unit its size suggests, a centre in reach,
+    up_axis auto for a part stood on edge). 409 for a built-in, a part a live session is using, or
+    one programs were taught on (their playback needs the part where it was); 422 when the new
+    reading is refused (too small or large in those units), and then nothing changes.
+    """
+    wp = _find(request, workpiece_id)
+    library = request.app.state.library
+    if wp.kind != "upload":
+        raise HTTPException(409, f"{wp.name!r} is a built-in part; place it per session with 'placement'")
+    _refuse_if_used(request, workpiece_id, "re-placed")
+    record = library.records[workpiece_id]
+    frame = stored_frame(record)
+    units = body.units or frame["units"]
+    if "frame" not in record and units != frame["units"] and record["source"]["units"] != "mm":
+        raise HTTPException(409, "this part was stored (in millimetres) before units could be changed; "
+                                 "upload the file again with the units it is in")
+    p = wp.placement
+    placement = Placement(x_mm=p.x_mm if body.x_mm is None else body.x_mm,
+                          y_mm=p.y_mm if body.y_mm is None else body.y_mm,
+                          yaw_deg=p.yaw_deg if body.yaw_deg is None else body.yaw_deg).validate()
+    workpiece, _ = library.replace(workpiece_id, units=units, up_axis=body.up_axis or frame["up_axis"],
+                                   placement=placement)
+    request.app.state.workpieces[workpiece_id] = workpiece
+    return _detail(request, workpiece)
+
+
+def _refuse_if_used(request: Request, workpiece_id: str, what: str) -> int:
+    """409 while a live session uses the part; for re-placing also once programs were taught on it. Returns their count."""
     live = [s.id for s in request.app.state.sessions.list()
             if s.config.workpiece_id == workpiece_id and s.state in LIVE_STATES]
     if live:
         raise HTTPException(409, f"session {live[0][:8]} is still using this part; stop or delete it first")
-    store = request.app.state.store
-    with DbSession(store.engine) as db:
+    with DbSession(request.app.state.store.engine) as db:
         kept = int(db.exec(select(func.count()).select_from(Program).where(Program.workpiece_id == workpiece_id)).one())
-    request.app.state.workpieces.pop(workpiece_id, None)
-    tomb = request.app.state.library.delete(workpiece_id, kept)
-    return {"id": workpiece_id, "name": tomb["name"], "deleted": True, "programs_kept": kept}
+    if kept and what == "re-placed":
+        raise HTTPException(409, f"{kept} program(s) were taught on this part where it is; re-placing it would move "
+                                 "the part under them: upload the file again to have it placed differently")
+    return kept
 
 
 class PreviewIn(BaseModel):

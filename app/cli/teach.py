@@ -10,6 +10,8 @@ from pathlib import Path
 
 from sim.config import ConfigError, PathConfig, ToolConfig, TeachConfig
 from sim.metrics import PAPER_RESULT, tracking_metrics
+from sim.parts.orientation import UP_AXIS_CHOICES
+from sim.parts.units import UNITS_TO_MM
 
 _T, _P = ToolConfig(), PathConfig()
 
@@ -37,7 +39,11 @@ def add_run_arguments(p: argparse.ArgumentParser) -> None:
     """The options of a run except SDD, DX and the outputs (shared by `teach` and `study`)."""
     p.add_argument("--workpiece", default="semicircle",
                    help="built-in part (semicircle, ramp, step, sine) or a mesh file (.stl .obj .ply .glb, mm)")
-    p.add_argument("--units", default="mm", choices=["mm", "m"], help="units of a mesh file (default mm)")
+    p.add_argument("--units", default="mm", choices=list(UNITS_TO_MM),
+                   help="units of a mesh file's numbers (default mm; STL carries none)")
+    p.add_argument("--up-axis", default="z", choices=list(UP_AXIS_CHOICES),
+                   help="axis of a mesh file that points up (default z; y for Y-up exports; auto lays the part "
+                        "on its largest flat side)")
     p.add_argument("--part-x-mm", type=float, default=400.0, help="part centre x on the table [mm] (default 400)")
     p.add_argument("--part-y-mm", type=float, default=0.0, help="part centre y on the table [mm] (default 0)")
     p.add_argument("--part-yaw-deg", type=float, default=0.0, help="part rotation about Z [deg] (default 0)")
@@ -78,7 +84,7 @@ def config_from_args(args: argparse.Namespace) -> TeachConfig:
 
 
 def load_workpiece(args: argparse.Namespace, config: TeachConfig):
-    """A built-in by name, or a user mesh file placed on the table."""
+    """A built-in by name, or a user mesh file placed on the table (its warnings said on stderr)."""
     from sim.parts.workpieces import builtin_ids, make_builtin
 
     if args.workpiece in builtin_ids():
@@ -87,9 +93,12 @@ def load_workpiece(args: argparse.Namespace, config: TeachConfig):
     if not path.is_file():
         raise ConfigError("workpiece", f"{args.workpiece!r} is neither a built-in ({', '.join(builtin_ids())}) "
                                        "nor a mesh file")
-    from sim.parts.user_workpiece import workpiece_from_file
+    from sim.parts.user_workpiece import fit_warnings, workpiece_from_file
 
-    return workpiece_from_file(path, units=args.units, placement=config.placement)
+    workpiece, loaded = workpiece_from_file(path, units=args.units, up_axis=args.up_axis, placement=config.placement)
+    for warning in [*loaded.warnings, *fit_warnings(workpiece, loaded)]:
+        print(f"contour-teach: warning: {path.name}: {warning}", file=sys.stderr)
+    return workpiece
 
 
 def prepare_run(args: argparse.Namespace, command: str):

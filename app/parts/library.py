@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import logging
 import os
@@ -13,10 +14,13 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import trimesh
 
 from sim.config import Placement
 from sim.parts.mesh_loading import LoadedMesh, load_user_mesh
-from sim.parts.user_workpiece import workpiece_from_mesh
+from sim.parts.orientation import table_from_file, turned
+from sim.parts.units import UNITS_TO_MM
+from sim.parts.user_workpiece import fit_warnings, workpiece_from_mesh
 from sim.parts.workpieces import Workpiece
 
 log = logging.getLogger(__name__)
@@ -88,7 +92,8 @@ class WorkpieceLibrary:
         return out
 
     def _build(self, wid: str, record: dict[str, Any], stl: bytes) -> Workpiece:
-        loaded = load_user_mesh(stl, "stl", units="mm", max_faces=_RELOAD_MAX_FACES)
+        frame = stored_frame(record)
+        loaded = load_user_mesh(stl, "stl", units=frame["units"], up_axis=frame["up_axis"], max_faces=_RELOAD_MAX_FACES)
         p = record["placement"]
         placement = Placement(x_mm=float(p["x_mm"]), y_mm=float(p["y_mm"]), yaw_deg=float(p["yaw_deg"]))
         return workpiece_from_mesh(loaded, placement, workpiece_id=wid, name=str(record["name"]))
@@ -106,25 +111,26 @@ class WorkpieceLibrary:
     # --- changes --------------------------------------------------------------------------------
 
     def add(self, loaded: LoadedMesh, placement: Placement, name: str) -> tuple[Workpiece, dict[str, Any]]:
-        """Place, persist and return the new part; PartOutOfReach if placed out of reach, and then nothing is written."""
+        """Place, persist and return the new part with its record (warnings include what keeps the arm from all of it)."""
         wid = new_id()
-        # The stored STL holds float32 vertices: round to float32 now, so the part taught right after
-        # the upload is bit-for-bit the part rebuilt from the file after a restart.
-        mesh = loaded.mesh.copy()
-        mesh.vertices = np.asarray(mesh.vertices, dtype=np.float32).astype(np.float64)
-        loaded = LoadedMesh(mesh=mesh, faces=len(mesh.faces), bounds_mm=loaded.bounds_mm, sha256=loaded.sha256,
-                            file_type=loaded.file_type, units=loaded.units, warnings=list(loaded.warnings))
-        workpiece = workpiece_from_mesh(loaded, placement, workpiece_id=wid, name=name)  # reach check first
+        # The stored STL holds the file's own numbers (its units, its up axis) as float32: round them
+        # now and rebuild the part from them, so the part taught right after the upload is bit-for-bit
+        # the one rebuilt after a restart, and re-placing it in other units or turned starts from the file.
+        scale, turn = UNITS_TO_MM[loaded.units], table_from_file(loaded.up_axis)
+        in_file = np.asarray((np.asarray(loaded.mesh.vertices) @ turn) / scale, dtype=np.float32)
+        mesh_mm = trimesh.Trimesh(vertices=in_file.astype(np.float64) * scale, faces=loaded.mesh.faces, process=False)
+        mesh_mm = turned(mesh_mm, loaded.up_axis)
+        loaded = dataclasses.replace(loaded, mesh=mesh_mm, faces=len(mesh_mm.faces))
+        workpiece = workpiece_from_mesh(loaded, placement, workpiece_id=wid, name=name)
         record = {
             "id": wid,
             "name": name,
-            "placement": {"x_mm": placement.x_mm, "y_mm": placement.y_mm, "yaw_deg": placement.yaw_deg},
             "source": {"file_type": loaded.file_type, "units": loaded.units, "sha256": loaded.sha256},
-            "faces": int(len(mesh.faces)),
-            "warnings": list(loaded.warnings),
+            "faces": int(len(mesh_mm.faces)),
             "created_at": time.time(),
+            **_placing(workpiece, loaded, placement),
         }
-        stl = mesh.export(file_type="stl")
+        stl = trimesh.Trimesh(vertices=in_file, faces=loaded.mesh.faces, process=False).export(file_type="stl")
         try:
             _write_atomic(self.mesh_path(wid), stl)
             _write_atomic(self._sidecar(wid), json.dumps(record, indent=1).encode("utf-8"))
@@ -133,6 +139,22 @@ class WorkpieceLibrary:
             raise
         self.records[wid] = record
         return workpiece, record
+
+    def replace(self, wid: str, *, units: str, up_axis: str, placement: Placement) -> tuple[Workpiece, dict[str, Any]]:
+        """Read the stored part again in other units, turned to another up axis or placed elsewhere; same id.
+
+        The mesh file is the upload's own numbers and stays as it is; only the sidecar (how to read
+        and place them) is rewritten, atomically, and only once the new reading is accepted: a
+        refused one (too small in those units) raises the loader's MeshError and changes nothing.
+        """
+        record = self.records[wid]
+        loaded = load_user_mesh(self.mesh_path(wid).read_bytes(), "stl", units=units, up_axis=up_axis,
+                                max_faces=_RELOAD_MAX_FACES)
+        workpiece = workpiece_from_mesh(loaded, placement, workpiece_id=wid, name=str(record["name"]))
+        new = {**record, **_placing(workpiece, loaded, placement)}
+        _write_atomic(self._sidecar(wid), json.dumps(new, indent=1).encode("utf-8"))
+        self.records[wid] = new
+        return workpiece, new
 
     def delete(self, wid: str, programs_kept: int) -> dict[str, Any]:
         """Remove the part's files (sidecar first: the uncommit), leaving a tombstone with its name."""
@@ -154,4 +176,22 @@ class WorkpieceLibrary:
             return None
 
 
-__all__ = ["ID_RE", "WorkpieceLibrary", "new_id"]
+def stored_frame(record: dict[str, Any]) -> dict[str, str]:
+    """How a part's stored STL is read: its units and up axis. Parts stored before units could be
+    changed hold millimetres, Z up (their record has no frame)."""
+    return record.get("frame") or {"units": "mm", "up_axis": "z"}
+
+
+def _placing(workpiece: Workpiece, loaded: LoadedMesh, placement: Placement) -> dict[str, Any]:
+    """The record's fields that re-placing changes: reading, placement, and the warnings they give."""
+    suggestion = loaded.unit_suggestion
+    return {
+        "frame": {"units": loaded.units, "up_axis": loaded.up_axis},
+        "placement": {"x_mm": placement.x_mm, "y_mm": placement.y_mm, "yaw_deg": placement.yaw_deg},
+        "warnings": [*loaded.warnings, *fit_warnings(workpiece, loaded)],
+        "unit_suggestion": None if suggestion is None else {
+            "units": suggestion.units, "extents_mm": [float(v) for v in suggestion.extents_mm]},
+    }
+
+
+__all__ = ["ID_RE", "WorkpieceLibrary", "new_id", "stored_frame"]

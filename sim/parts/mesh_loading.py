@@ -10,11 +10,10 @@ import numpy as np
 import trimesh
 
 from sim.config import COBRA_S600
-from sim.errors import MeshError, MeshInvalid, MeshTooLarge
+from sim.errors import MeshError, MeshInvalid, MeshTooLarge, MeshUnitsImplausible
 from sim.parts.mesh_formats import check_file_type, sniff, too_many_faces
-
-# The length unit a file's coordinates are in, and its size in millimetres.
-UNITS_TO_MM = {"mm": 1.0, "m": 1000.0}
+from sim.parts.orientation import auto_up_axis, check_up_axis, turned
+from sim.parts.units import UNIT_NAMES, UNITS_TO_MM, UnitSuggestion, check_units, suggest_units
 
 # Size window of a part that makes sense on a Cobra s600 table (mm): no side longer than the arm reaches.
 MIN_EXTENT_MM = 5.0
@@ -26,7 +25,7 @@ MIN_THICKNESS_MM = 0.01
 
 @dataclass(frozen=True)
 class LoadedMesh:
-    """A validated mesh in millimetres, as read from the file (not yet placed on the table)."""
+    """A validated mesh in millimetres, turned so its up axis is +Z (not yet placed on the table)."""
 
     mesh: trimesh.Trimesh  # vertices float64 [mm], faces int64
     faces: int
@@ -35,6 +34,9 @@ class LoadedMesh:
     file_type: str
     units: str
     warnings: list[str] = field(default_factory=list)
+    up_axis: str = "z"  # the file's axis that was turned up (auto resolved to the one it chose)
+    # another unit the part's size suggests (a 5 mm "toy" that is 5 in), named in `warnings` too
+    unit_suggestion: UnitSuggestion | None = None
 
     @property
     def extents_mm(self) -> tuple[float, float, float]:
@@ -106,20 +108,28 @@ def load_user_mesh(
     file_type: str,
     *,
     units: str = "mm",
+    up_axis: str = "z",
     max_faces: int = 500_000,
     max_bytes: int | None = None,
     min_extent_mm: float = MIN_EXTENT_MM,
     max_extent_mm: float = MAX_EXTENT_MM,
 ) -> LoadedMesh:
-    """Parse untrusted mesh bytes of a whitelisted `file_type` into a validated mesh in mm.
+    """Parse untrusted mesh bytes of a whitelisted `file_type` into a validated mesh in mm, `up_axis` turned up.
+
+    units: what the file's numbers are in (STL carries none); a size that suggests another unit
+    gives a warning naming it and the size it would give. up_axis: the file's axis that points up
+    (z, y, x, -z, -y, -x), or auto for the side whose footprint is largest.
 
     Raises MeshTooLarge over `max_bytes`, MeshFormatUnsupported for an unknown type, an archive or
     content that is not the declared container, MeshInvalid for everything else wrong with the
     content or parameters.
     """
     check_file_type(file_type)
-    if units not in UNITS_TO_MM:
-        raise MeshInvalid(f"unknown units {units!r}: use one of {', '.join(repr(u) for u in UNITS_TO_MM)} ('mm' is the default)")
+    try:
+        check_units(units)
+        check_up_axis(up_axis)
+    except ValueError as exc:
+        raise MeshInvalid(str(exc)) from None
     if not isinstance(data, (bytes, bytearray, memoryview)):
         raise MeshInvalid("the mesh data is not bytes")
     data = bytes(data)
@@ -144,7 +154,11 @@ def load_user_mesh(
     # overflow trimesh's vertex merging, and a refusal should not cost a full processing pass
     used = np.zeros(len(vertices), dtype=bool)
     used[faces.ravel()] = True
-    _check_extent(vertices[used], units, min_extent_mm, max_extent_mm)
+    suggestion = _check_extent(vertices[used], units, min_extent_mm, max_extent_mm)
+    if suggestion is not None:
+        largest = suggestion.largest_mm * UNITS_TO_MM[units] / UNITS_TO_MM[suggestion.units]
+        warnings.append(f"read in {UNIT_NAMES[units]} the part is {largest:.4g} mm at its largest, an unlikely size: "
+                        f"if the file is in {UNIT_NAMES[suggestion.units]}, {suggestion.phrase()}")
 
     # process=True merges duplicate vertices; NaN were refused above because processing drops them silently
     mesh = trimesh.Trimesh(vertices=vertices, faces=faces, process=True, validate=False)
@@ -168,6 +182,9 @@ def load_user_mesh(
     if not mesh.is_winding_consistent:
         warnings.append("inconsistent face winding: some normals point the wrong way")
 
+    if up_axis == "auto":
+        up_axis = auto_up_axis(mesh)
+    mesh = turned(mesh, up_axis)
     lo, hi = (tuple(float(c) for c in row) for row in mesh.bounds)
     return LoadedMesh(
         mesh=mesh,
@@ -177,29 +194,34 @@ def load_user_mesh(
         file_type=file_type,
         units=units,
         warnings=warnings,
+        up_axis=up_axis,
+        unit_suggestion=suggestion,
     )
 
 
-def _check_extent(vertices_mm: np.ndarray, units: str, min_extent_mm: float, max_extent_mm: float) -> None:
+def _check_extent(vertices_mm: np.ndarray, units: str, min_extent_mm: float,
+                  max_extent_mm: float) -> UnitSuggestion | None:
+    """MeshUnitsImplausible outside the size window; else another unit the size suggests, or None."""
     with np.errstate(over="ignore", invalid="ignore"):
         ext = np.ptp(vertices_mm, axis=0)
     biggest = float(ext.max())
     if not np.isfinite(ext).all():  # finite coordinates whose differences overflow
         raise MeshInvalid("the part is too large: its coordinates are astronomically big; check the export units")
     dims = " x ".join(f"{e:.4g}" for e in ext)
+    suggestion = suggest_units(ext, units, max_extent_mm=max_extent_mm)
+    if suggestion is not None and not min_extent_mm <= suggestion.largest_mm <= max_extent_mm:
+        suggestion = None
+    units_hint = (f"the file looks like it is in {UNIT_NAMES[suggestion.units]}: give units={suggestion.units} "
+                  f"(it would be {' x '.join(f'{e:.4g}' for e in suggestion.extents_mm)} mm)") if suggestion else None
     if biggest < min_extent_mm:
-        hint = "scale it up"
-        if units == "mm" and min_extent_mm <= biggest * 1000 <= max_extent_mm:
-            hint = f"the units look like metres (extent {biggest:.4g} mm): give units=m (it would be {biggest * 1000:.4g} mm)"
-        raise MeshInvalid(f"the part is too small: {dims} mm, its largest extent must be at least {min_extent_mm:g} mm; {hint}")
+        raise MeshUnitsImplausible(f"the part is too small: {dims} mm, its largest extent must be at least "
+                                   f"{min_extent_mm:g} mm; {units_hint or 'scale it up'}", suggestion)
     if biggest > max_extent_mm:
-        hint = "scale it down or keep only the region to teach"
-        if units == "m" and min_extent_mm <= biggest / 1000:
-            hint = f"the file looks like it is in millimetres already: give units=mm (it would be {biggest / 1000:.4g} mm)"
-        raise MeshInvalid(
+        raise MeshUnitsImplausible(
             f"the part is too large: {dims} mm, no extent may exceed {max_extent_mm:g} mm "
-            f"(the arm reaches {COBRA_S600.reach_mm:g} mm); {hint}"
-        )
+            f"(the arm reaches {COBRA_S600.reach_mm:g} mm); {units_hint or 'scale it down or keep only the region to teach'}",
+            suggestion)
+    return suggestion
 
 
 def _check_flat(mesh: trimesh.Trimesh) -> None:

@@ -35,7 +35,7 @@ class UnitSuggestion:
 def check_units(units: str) -> str:
     """`units` if known, else ValueError with the allowed ones."""
     if units not in UNITS_TO_MM:
-        raise ValueError(f"units {str(units)[:20]!r} is not known; give one of {', '.join(UNITS_TO_MM)} (mm is the default)")
+        raise ValueError(f"units {str(units)[:20]!r} is not known; give one of {', '.join(repr(u) for u in UNITS_TO_MM)} ('mm' is the default)")
     return units
 
 
