@@ -7,7 +7,7 @@ import json
 import pytest
 
 from sim.config import TeachConfig
-from sim.exports.formats import to_csv, to_json, to_vplus
+from sim.exports.formats import to_csv, to_json
 from sim.playback import PlaybackError, PlaybackSession
 from sim.teach import TeachSession
 
@@ -61,13 +61,3 @@ def test_csv_cells_are_safe_for_spreadsheets(doc):
     text = to_csv(evil)
     assert "'=HYPERLINK" in text
     assert ",=HYPERLINK" not in text
-
-
-def test_vplus_program(doc):
-    text = to_vplus(doc, program="semi circle!")
-    n = len(doc["knots"])
-    assert text.startswith(".PROGRAM semi_circle_()")
-    assert text.rstrip().endswith(".END")
-    assert text.count("TRANS(") == n
-    assert "MOVES kp[i]" in text and f"FOR i = 1 TO {n}" in text
-    assert "APPRO kp[1]" in text and "DEPART" in text and "SPEED" in text

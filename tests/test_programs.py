@@ -99,7 +99,7 @@ def test_downloads_and_json_round_trip(client):
     n = len(session["knots"])
     pid = save(client, session["id"], 'bad/na\\me"..\r\n<x>\u00e9')["id"]
     files = {}
-    for fmt, ext in (("json", "json"), ("csv", "csv"), ("vplus", "pg")):
+    for fmt, ext in (("json", "json"), ("csv", "csv"), ("vplus", "v2")):
         r = client.get(f"/api/programs/{pid}/export", params={"format": fmt})
         assert r.status_code == 200
         disposition = r.headers["content-disposition"]
@@ -127,7 +127,8 @@ def test_downloads_and_json_round_trip(client):
     v = files["vplus"]
     assert v.startswith(".PROGRAM ") and v.rstrip().endswith(".END")
     assert len(re.findall(r"SET kp\[\d+\] = TRANS\(", v)) == n
-    assert "MOVES kp[i]" in v and f"FOR i = 1 TO {n}" in v and "APPRO" in v and "DEPART" in v
+    assert "MOVES part.frame:kp[i]" in v and f"FOR i = 0 TO {n - 1}" in v and "APPRO" in v and "DEPART" in v
+    assert "TOOL TRANS(0.000, 0.000, 120.000, " in v
 
     bad = client.get(f"/api/programs/{pid}/export", params={"format": "xlsx"})
     assert bad.status_code == 422 and "format" in bad.json()["detail"]
@@ -141,7 +142,7 @@ def test_imported_pose_only_document_exports_every_format(client):
     pid = r.json()["id"]
     text = client.get(f"/api/programs/{pid}/export", params={"format": "csv"}).text
     assert len(text.strip("\n").split("\n")) == 3
-    assert client.get(f"/api/programs/{pid}/export", params={"format": "vplus"}).text.count("TRANS(") == 2
+    assert client.get(f"/api/programs/{pid}/export", params={"format": "vplus"}).text.count("SET kp[") == 2
 
 
 BAD_BODIES = [
@@ -293,7 +294,7 @@ def test_cli_export_from_a_file_and_a_stored_program(tmp_path, capsys):
     doc_file.write_text(json.dumps(minimal_doc()))
     assert cli_main(["export", str(doc_file), "--format", "vplus"]) == 0
     out = capsys.readouterr().out
-    assert out.startswith(".PROGRAM p()") and out.count("TRANS(") == 2
+    assert out.startswith(".PROGRAM p()") and out.count("SET kp[") == 2
 
     store = Store.open(tmp_path / "data")
     pid = store.add("stored", minimal_doc()).id

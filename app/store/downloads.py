@@ -7,10 +7,11 @@ import unicodedata
 from dataclasses import dataclass
 from typing import Any
 
-from sim.exports.formats import CSV_COLUMNS, to_csv, to_json, to_vplus
+from sim.exports.formats import CSV_COLUMNS, to_csv, to_json
+from sim.exports.vplus.writer import FILE_EXTENSION as VPLUS_EXTENSION, to_vplus
 
 FORMATS = ("json", "csv", "vplus")
-_EXTENSION = {"json": "json", "csv": "csv", "vplus": "pg"}  # .pg: V+ program files on Adept controllers
+_EXTENSION = {"json": "json", "csv": "csv", "vplus": VPLUS_EXTENSION}  # .v2: V+ program files on Adept controllers
 _MEDIA = {"json": "application/json", "csv": "text/csv; charset=utf-8", "vplus": "text/plain; charset=utf-8"}
 _JOINTS = ("j1_deg", "j2_deg", "j3_mm", "j4_deg")
 

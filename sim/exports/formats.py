@@ -1,11 +1,10 @@
-"""Path documents out: JSON (the document itself), CSV (one row per knot, units in the header) and V+."""
+"""Path documents out: JSON (the document itself) and CSV (one row per knot, units in the header); V+ is in vplus/."""
 
 from __future__ import annotations
 
 import csv
 import io
 import json
-import math
 from typing import Any
 
 CSV_COLUMNS = [
@@ -50,54 +49,3 @@ def to_csv(doc: dict[str, Any]) -> str:
             row.append(_safe_cell(v))
         w.writerow(row)
     return out.getvalue()
-
-
-def vplus_name(name: str) -> str:
-    """A V+ program name: lower-case ASCII letters, digits, '.' and '_', starting with a letter, 15 chars."""
-    cleaned = "".join(c if (c.isascii() and c.isalnum()) or c in "._" else "_" for c in name.lower())
-    cleaned = cleaned.lstrip("._0123456789") or "contour"
-    return cleaned[:15]
-
-
-def vplus_comment(text: str) -> str:
-    """Text safe on a V+ comment line: printable ASCII only, no line breaks."""
-    return "".join(c if c.isascii() and c.isprintable() else "_" for c in str(text))[:60]
-
-
-def _fixed(v: float, digits: int = 3) -> str:
-    """A number for the controller: fixed decimals, and never "-0.000" for a value that rounds to zero."""
-    r = round(float(v), digits)
-    return f"{(r if r != 0 else 0.0):.{digits}f}"
-
-
-def to_vplus(doc: dict[str, Any], program: str = "contour", speed_pct: float = 20.0,
-             appro_mm: float = 50.0) -> str:
-    """A V+ program: the knots as TRANS locations, SPEED, APPRO, a MOVES loop and DEPART (GUIDE §7).
-
-    TRANS(x, y, z, yaw, pitch, roll): the tool points down (pitch 180) with the taught yaw."""
-    knots = doc["knots"]
-    n = len(knots)
-    if n == 0:
-        raise ValueError("a V+ program needs at least one knot")
-    name = vplus_name(program)
-    tool = (doc.get("params") or {}).get("tool") or {}
-    lines = [
-        f".PROGRAM {name}()",
-        f"    ; taught by Contour Teach: {n} knots, SDD {float(tool.get('sdd_mm', math.nan)):.2f} mm, "
-        f"workpiece {vplus_comment((doc.get('workpiece') or {}).get('id') or '?')}",
-        "    ; locations: x, y, z, yaw, pitch, roll in mm and degrees, robot base frame",
-        f"    SPEED {speed_pct:g} ALWAYS",
-    ]
-    for idx, k in enumerate(knots, start=1):
-        x, y, z, yaw = (_fixed(k[f]) for f in ("x_mm", "y_mm", "z_mm", "yaw_deg"))
-        lines.append(f"    SET kp[{idx}] = TRANS({x}, {y}, {z}, {yaw}, 180, 0)")
-    lines += [
-        f"    APPRO kp[1], {appro_mm:g}",
-        f"    FOR i = 1 TO {n}",
-        "        MOVES kp[i]",
-        "    END",
-        f"    DEPART {appro_mm:g}",
-        ".END",
-        "",
-    ]
-    return "\n".join(lines)

@@ -93,7 +93,7 @@ def test_save_list_rename_download_playback_import_delete(base_url, browser, tmp
 
     # The three downloads answer with the server's file name.
     bodies = {}
-    for fmt, ext in (("json", "json"), ("csv", "csv"), ("vplus", "pg")):
+    for fmt, ext in (("json", "json"), ("csv", "csv"), ("vplus", "v2")):
         href = row.locator(f"a.dl-{fmt}").get_attribute("href")
         assert href == f"/api/programs/{program_id}/export?format={fmt}"
         r = page.request.get(base_url + href)
