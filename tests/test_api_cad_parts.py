@@ -13,18 +13,7 @@ from app.main import create_app
 from app.settings import Settings
 from sim.parts.cad_samples import SAMPLES
 from sim.parts.height_limit import highest_surface_mm
-from tests.test_api_workpieces import post, stored_files
-
-
-@pytest.fixture
-def data_dir(tmp_path):
-    return tmp_path / "data"
-
-
-@pytest.fixture
-def client(data_dir):
-    with TestClient(create_app(Settings(data_dir=data_dir))) as c:
-        yield c
+from tests.test_api_workpieces import client, data_dir, post, stored_files  # noqa: F401 (fixtures)
 
 
 def extents(body) -> np.ndarray:
