@@ -11,8 +11,9 @@ from typing import Any
 from fastapi import FastAPI
 from fastapi.staticfiles import StaticFiles
 
-from app.api import errors, health, programs, sessions, workpieces
+from app.api import errors, health, programs, sessions, studies, workpieces
 from app.api import viewer as viewer_api
+from app.studies.jobs import StudyJobs
 from app.sessions.manager import SessionManager
 from app.settings import Settings
 from app.store.database import Store
@@ -36,6 +37,18 @@ def _catalogue() -> dict[str, Any]:
     found = builtin_workpieces()
     items = found.values() if isinstance(found, dict) else found
     return {wp.id: wp for wp in items}
+
+
+def _part_source(app: FastAPI, wid: str):
+    """A catalogue part as a study ships it: a built-in by id, an upload as its stored STL and placement."""
+    from sim.studies.parts import PartSource
+
+    found = app.state.workpieces.get(wid)
+    if found is None:
+        return None
+    if found.kind == "upload":
+        return app.state.library.source(wid)
+    return PartSource.builtin(wid, found.placement)
 
 
 def create_app(settings: Settings | None = None) -> FastAPI:
@@ -67,9 +80,15 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             on_start=viewer.show,
             workpiece_lookup=app.state.workpieces.get,  # the live catalogue: uploads appear and go
         )
+        app.state.studies = StudyJobs(
+            app.state.store.studies, source_of=lambda wid: _part_source(app, wid),
+            live_sessions=app.state.sessions.live_count, max_live=cfg.max_sessions, max_runs=cfg.study_max_runs,
+            backend=cfg.study_backend, workers=cfg.study_workers, ray_address=cfg.ray_address)
+        app.state.sessions.also_live = app.state.studies.live_count  # one cap for sessions and studies
         try:
             yield
         finally:
+            app.state.studies.shutdown()
             app.state.sessions.shutdown()
             viewer.stop()
             app.state.store.close()
@@ -85,6 +104,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     for router in (health.router, sessions.router, workpieces.router):
         app.include_router(router, prefix="/api")
     app.include_router(programs.router, prefix="/api")
+    app.include_router(studies.router, prefix="/api")
     app.include_router(viewer_api.router, prefix="/api")
 
     from app.viewer.proxy import router as viewer_router

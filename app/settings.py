@@ -2,6 +2,8 @@
 
 from pathlib import Path
 
+from typing import Literal
+
 from pydantic import Field
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
@@ -25,4 +27,10 @@ class Settings(BaseSettings):
     # Uploaded meshes (POST /api/workpieces): body cap [MB = 10^6 bytes] → 413, and face cap → 422.
     max_upload_mb: float = Field(50.0, gt=0, le=2000)
     max_faces: int = Field(500_000, ge=100, le=5_000_000)
+    # Studies (POST /api/studies): where their runs execute, how many workers (default: every core),
+    # an existing Ray cluster for the ray backend, and the most runs one study may have.
+    study_backend: Literal["serial", "processes", "ray"] = "processes"
+    study_workers: int | None = Field(None, ge=1, le=1024)
+    ray_address: str | None = None
+    study_max_runs: int = Field(2000, ge=1, le=1_000_000)
     database_url: str | None = None  # CONTOUR_TEACH_DATABASE_URL; unset = sqlite:///<data_dir>/contour-teach.db

@@ -11,6 +11,7 @@ from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 
 from app.sessions.manager import SessionError
+from app.store.studies import StudyNotFound
 from sim.errors import ConfigError, MeshError, MeshFormatUnsupported, MeshInvalid, MeshTooLarge
 
 # error class -> HTTP status. A new error kind gets one row here.
@@ -20,6 +21,7 @@ STATUS: dict[type[Exception], int] = {
     MeshInvalid: 422,
     MeshFormatUnsupported: 415,
     MeshTooLarge: 413,
+    StudyNotFound: 404,
 }
 
 

@@ -339,6 +339,13 @@ class SessionManager:
         self._workpiece_lookup = workpiece_lookup
         self._sessions: dict[str, ManagedSession] = {}
         self._lock = threading.Lock()
+        # Others holding workers under the same cap (the app's running studies); set by the app.
+        self.also_live: Callable[[], int] = lambda: 0
+
+    def live_count(self) -> int:
+        """Sessions created, running or paused (what the cap counts, without also_live)."""
+        with self._lock:
+            return sum(1 for s in self._sessions.values() if s.state in LIVE_STATES)
 
     def lookup_workpiece(self, wid: str) -> Any:
         """The catalogue's part for an id (built-in or upload), or None if there is none."""
@@ -369,11 +376,11 @@ class SessionManager:
             kind: str = "teach", engine_factory: Callable[[Callable[[Any], None]], Any] | None = None) -> ManagedSession:
         """Register a created session of any kind, within the cap on live ones (CapReached past it)."""
         with self._lock:
-            live = sum(1 for s in self._sessions.values() if s.state in LIVE_STATES)
+            live = sum(1 for s in self._sessions.values() if s.state in LIVE_STATES) + self.also_live()
             if live >= self.max_sessions:
                 raise CapReached(
-                    f"at most {self.max_sessions} sessions may be created, running or paused at once "
-                    f"({live} are); stop or delete one first"
+                    f"at most {self.max_sessions} sessions (and running studies) may be created, running or "
+                    f"paused at once ({live} are); stop or delete one first"
                 )
             session = ManagedSession(
                 uuid.uuid4().hex, params, config, workpiece, speed,

@@ -1,4 +1,4 @@
-"""The program store: taught path documents in SQLite (WAL, BEGIN IMMEDIATE) or PostgreSQL, with schema migrations."""
+"""The store: taught path documents (and studies, app/store/studies.py) in SQLite (WAL, BEGIN IMMEDIATE) or PostgreSQL, with schema migrations."""
 
 from __future__ import annotations
 
@@ -13,6 +13,8 @@ from sqlalchemy import JSON, Column, Connection, DateTime, Float, Integer, MetaD
 from sqlalchemy.engine import Engine
 from sqlalchemy.orm import defer
 from sqlmodel import Field, Session, SQLModel, create_engine, select
+
+from app.store.studies import StudyRecords, create_study_tables
 
 DB_FILE = "contour-teach.db"
 # How long a connection waits for another writer's lock before giving up [ms]. Writes here are one
@@ -89,7 +91,7 @@ def _v1_create_program(conn: Connection) -> None:
     md.create_all(conn)
 
 
-MIGRATIONS: list[Callable[[Connection], None]] = [_v1_create_program]
+MIGRATIONS: list[Callable[[Connection], None]] = [_v1_create_program, create_study_tables]
 SCHEMA_VERSION = len(MIGRATIONS)
 
 
@@ -157,6 +159,7 @@ class Store:
             self.engine = create_engine(url, pool_pre_ping=True)
             self._writer = self.engine
         self.migrate()
+        self.studies = StudyRecords(self)
 
     @classmethod
     def open(cls, data_dir: Path, database_url: str | None = None) -> "Store":
