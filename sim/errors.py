@@ -22,6 +22,10 @@ class UnreachableError(ContourTeachError, ValueError):
     """A pose the arm cannot take; the message says which limit and by how much."""
 
 
+class JointLimitError(UnreachableError):
+    """A pose within the arm's reach that every joint solution takes past a joint limit (named, with the excess)."""
+
+
 class SettleTimeout(ContourTeachError, RuntimeError):
     """The arm did not come to rest within the configured time."""
 
@@ -61,3 +65,14 @@ class MeshInvalid(MeshError):
 
 class PartOutOfReach(MeshError):
     """A part placed so that some of its footprint is outside the annulus the arm can reach."""
+
+
+class VplusError(ContourTeachError, ValueError):
+    """A V+ program the interpreter refuses or stops: `line` (1-based, in the file), `kind` (syntax,
+    unknown statement, undefined, unreachable, joint limit, limit) and `reason`; str() says all three."""
+
+    def __init__(self, line: int, kind: str, reason: str):
+        super().__init__(f"line {line}: {kind}: {reason}")
+        self.line = line
+        self.kind = kind
+        self.reason = reason

@@ -16,7 +16,7 @@ import math
 import numpy as np
 
 from sim.config import COBRA_S600, RobotConfig
-from sim.errors import UnreachableError  # noqa: F401 (re-exported: raised here, imported from here)
+from sim.errors import JointLimitError, UnreachableError  # noqa: F401 (re-exported: raised here, imported from here)
 
 
 
@@ -91,11 +91,15 @@ def ik_solutions(pose: np.ndarray, q_ref: np.ndarray | None = None,
     return out
 
 
-def ik(pose: np.ndarray, q_ref: np.ndarray | None = None, robot: RobotConfig = COBRA_S600) -> np.ndarray:
+def ik(pose: np.ndarray, q_ref: np.ndarray | None = None, robot: RobotConfig = COBRA_S600,
+       elbow: int | None = None) -> np.ndarray:
     """Joints for a flange pose: of the elbow solutions within limits, the one nearest q_ref.
 
-    Raises UnreachableError naming the limit (and by how much) when no solution is within limits."""
+    `elbow` +1 keeps J2 >= 0 (V+ RIGHTY), -1 keeps J2 <= 0 (LEFTY), None lets either do. Raises
+    JointLimitError naming the limit (and by how much) when no solution is within limits."""
     sols = ik_solutions(pose, q_ref, robot)
+    if elbow is not None:
+        sols = [q for q in sols if q[1] * elbow >= 0.0]
     ok, problems = [], []
     for q in sols:
         for alt in _j4_alternatives(q, robot):
@@ -106,7 +110,7 @@ def ik(pose: np.ndarray, q_ref: np.ndarray | None = None, robot: RobotConfig = C
                 problems.append(why)
     if not ok:
         # Report the smallest violation: the one a user can most easily fix.
-        raise UnreachableError(f"pose ({', '.join(f'{v:.3f}' for v in pose)}) is out of limits: "
+        raise JointLimitError(f"pose ({', '.join(f'{v:.3f}' for v in pose)}) is out of limits: "
                                + min(problems, key=_excess))
     if q_ref is None:
         q_ref = np.zeros(4)

@@ -76,13 +76,14 @@ class ArmDriver:
         return joints_from_qpos(self.data.qpos[:4])
 
     def move_joints(self, q_target: np.ndarray, on_frame: FrameCallback | None = None,
-                    profile: str = "quintic", speed_frac: float = 1.0) -> float:
-        """Joint-space move to q_target [deg, deg, mm, deg] from the current reference, then settle.
+                    profile: str = "quintic", speed_frac: float = 1.0, min_duration_s: float = 0.0) -> float:
+        """Joint-space move to q_target [deg, deg, mm, deg] from the current reference, then settle;
+        no faster than the joint limits allow, and no shorter than min_duration_s.
 
         Returns the simulated seconds the move took."""
         start_ref = self.data.ctrl[:4].copy()
         goal = qpos_from_joints(q_target)
-        duration = move_duration_s(goal - start_ref, self.robot, profile, speed_frac)
+        duration = max(min_duration_s, move_duration_s(goal - start_ref, self.robot, profile, speed_frac))
         n = int(math.ceil(duration / self.dt))
         tau = np.arange(1, n + 1) * (self.dt / duration)
         # The whole reference is computed at once: the stepping loop only copies a row per step.

@@ -34,6 +34,50 @@ def workpiece_for(doc: dict[str, Any]) -> Workpiece:
     return make_builtin(wp.get("id", "semicircle"), Placement(**{k: float(v) for k, v in pl.items()}))
 
 
+class PlaybackArm:
+    """The simulated arm as a controller drives it: joint-interpolated moves and straight flange lines, under physics.
+
+    Poses are the flange's [x_mm, y_mm, z_mm, yaw_deg]; a move comes to rest before it returns. This
+    is what the playback engine and the V+ interpreter move the arm with."""
+
+    def __init__(self, model, data, physics: PhysicsConfig = PhysicsConfig()):
+        self.driver = ArmDriver(model, data, physics)
+
+    def joints(self) -> np.ndarray:
+        """Measured joints [j1_deg, j2_deg, j3_mm, j4_deg] (the controller's HERE)."""
+        return self.driver.joints()
+
+    @property
+    def time_s(self) -> float:
+        return float(self.driver.data.time)
+
+    def move_joint(self, q_goal: np.ndarray, speed_frac: float = 1.0, min_duration_s: float = 0.0,
+                   on_frame: Callable[[float], None] | None = None) -> None:
+        """Joint-interpolated (MOVE): cubic joint segments at speed_frac of the joint limits, at least min_duration_s."""
+        self.driver.move_joints(q_goal, on_frame, "cubic", speed_frac, min_duration_s)
+
+    def move_line(self, start: np.ndarray, goal: np.ndarray, speed_frac: float = 1.0, min_duration_s: float = 0.0,
+                  elbow: int | None = None, on_frame: Callable[[float], None] | None = None,
+                  flange_of: Callable[[np.ndarray], np.ndarray] | None = None) -> None:
+        """A straight line (MOVES) from pose `start` to `goal`: IK at every physics step along a cubic-timed
+        segment, in one elbow. The poses are the flange's, or the TCP's with `flange_of` mapping a TCP pose
+        to its flange pose. Timed by its joint-space extent at speed_frac (so no joint exceeds its limits),
+        and no shorter than min_duration_s."""
+        flange_of = flange_of or (lambda pose: pose)
+        q0 = self.driver.joints()
+        q1 = ik(flange_of(goal), q0, COBRA_S600, elbow)
+        duration = max(min_duration_s, move_duration_s(qpos_from_joints(q1) - qpos_from_joints(q0), profile="cubic",
+                                                       speed_frac=speed_frac))
+        n = int(math.ceil(duration / self.driver.dt))
+        s = PROFILES["cubic"](np.arange(1, n + 1) / n)
+        ref = np.empty((n, 4))
+        q = q0
+        for i, si in enumerate(s):
+            q = ik(flange_of(start + si * (goal - start)), q, COBRA_S600, elbow)
+            ref[i] = qpos_from_joints(q)
+        self.driver.track(ref, on_frame)
+
+
 class PlaybackSession:
     """Replays a path document's knots; step() goes to the next knot, run() to the end."""
 
@@ -53,7 +97,8 @@ class PlaybackSession:
         self.workpiece = workpiece if workpiece is not None else workpiece_for(doc)
         self.model = build_scene(self.workpiece.mesh, tool=self.tool, physics=physics)
         self.data = home_data(self.model)
-        self.driver = ArmDriver(self.model, self.data, physics)
+        self.arm = PlaybackArm(self.model, self.data, physics)
+        self.driver = self.arm.driver
         self.mode, self.speed_frac = mode, float(speed_pct) / 100.0
         self.on_frame = on_frame
         self.index = -1  # -1: not yet at the approach point above knot 0
@@ -146,21 +191,9 @@ class PlaybackSession:
         return played
 
     def _move_linear(self, start: np.ndarray, goal: np.ndarray) -> None:
-        """A straight TCP line (MOVES): IK at every physics step along a cubic-timed segment."""
-        q0 = self.driver.joints()
-        q1 = ik(self._flange(goal), q0, COBRA_S600)
-        # Time the line by its joint-space extent, so no joint exceeds its limits on the way.
-        duration = move_duration_s(qpos_from_joints(q1) - qpos_from_joints(q0), profile="cubic",
-                                   speed_frac=self.speed_frac)
-        n = int(math.ceil(duration / self.driver.dt))
-        s = PROFILES["cubic"](np.arange(1, n + 1) / n)
-        ref = np.empty((n, 4))
-        q = q0
-        for i, si in enumerate(s):
-            q = ik(self._flange(start + si * (goal - start)), q, COBRA_S600)
-            ref[i] = qpos_from_joints(q)
+        """A straight TCP line (MOVES)."""
         self._segment = (start[:3].copy(), goal[:3].copy())
-        self.driver.track(ref, self._frame_linear)
+        self.arm.move_line(start, goal, self.speed_frac, on_frame=self._frame_linear, flange_of=self._flange)
         self._segment = None
 
     def _frame_linear(self, t: float) -> None:

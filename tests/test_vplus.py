@@ -62,3 +62,128 @@ def test_playback_tool_is_the_tool_transform(paper_doc):
     assert "SPEED 35 MMPS ALWAYS" in text and "SPEED 10" in text and "a playback tool" in text
     with pytest.raises(ValueError, match="tool.z_mm"):
         to_vplus(paper_doc, "t", tool=ToolOffset(0, 0, 900.0, 0))
+
+
+# --- run by the interpreter ------------------------------------------------------------------
+
+from sim.config import PathConfig, Placement  # noqa: E402
+from sim.errors import VplusError  # noqa: E402
+from sim.exports.vplus.interpreter import Interpreter, KinematicArm, run_under_physics  # noqa: E402
+from sim.exports.vplus.parser import parse_program  # noqa: E402
+from sim.kinematics import fk, ik  # noqa: E402
+from sim.robot import HOME_Q  # noqa: E402
+
+
+def _short(**changes):
+    """A short teaching run (20 mm of contour) on the semicircle, to keep the suite quick."""
+    path = PathConfig(length_mm=20.0, **changes.pop("path", {}))
+    return TeachSession(TeachConfig(path=path, **changes)).run()
+
+
+def _other_elbow(doc):
+    """The same knots with the joints of the other elbow (J2 < 0): the program must then say LEFTY."""
+    knots = []
+    for k in doc["knots"]:
+        q = ik([k["x_mm"], k["y_mm"], k["z_mm"] + doc["params"]["tool"]["length_mm"], k["yaw_deg"]], None, elbow=-1)
+        knots.append({**k, "joints": [float(v) for v in q]})
+    return {**doc, "knots": knots}
+
+
+def _reached_knots(doc, report):
+    """Every knot's MOVES destination and rest pose, in knot order."""
+    moves = [r for r in report.reached if r.verb == "MOVES"]
+    assert len(moves) == len(doc["knots"])
+    return moves
+
+
+CASES = {
+    "paper run, righty": lambda paper: paper,
+    "paper run, lefty": lambda paper: _other_elbow(paper),
+    "yaw 35": lambda paper: _short(path={"yaw_deg": 35.0}),
+    "yaw -60": lambda paper: _short(path={"yaw_deg": -60.0, "start_mm": (380.0, 10.0)}),
+    "part turned 30": lambda paper: _short(placement=Placement(x_mm=380.0, y_mm=60.0, yaw_deg=30.0)),
+}
+
+
+@pytest.mark.parametrize("case", list(CASES))
+def test_exported_program_reaches_every_knot_under_physics(paper_doc, case):
+    doc = CASES[case](paper_doc)
+    text = to_vplus(doc, case, speed_mmps=100)
+    report = run_under_physics(text)
+    assert report.fault is None, report.fault
+    moves = _reached_knots(doc, report)
+    elbow = 1 if doc["knots"][0]["joints"][1] > 0 else -1
+    for k, r in zip(doc["knots"], moves):
+        x, y, z, yaw = r.reached_pose
+        assert np.linalg.norm([x - k["x_mm"], y - k["y_mm"], z - k["z_mm"]]) <= 0.01
+        assert abs((yaw - k["yaw_deg"] + 180) % 360 - 180) <= 0.01
+        assert r.joints[1] * elbow > 0  # the elbow as taught, all along
+    assert ("LEFTY" in text) == (elbow < 0)
+    assert report.deviation()["max_mm"] <= 0.01
+
+
+def test_playback_tool_with_an_offset_puts_its_tcp_on_every_knot(paper_doc):
+    tool = ToolOffset(12.0, -6.0, 150.0, 30.0)
+    report = run_under_physics(to_vplus(paper_doc, "tool", tool=tool, speed_mmps=100))
+    assert report.fault is None, report.fault
+    for k, r in zip(paper_doc["knots"], _reached_knots(paper_doc, report)):
+        assert np.linalg.norm(np.array(r.reached_pose[:3]) - [k["x_mm"], k["y_mm"], k["z_mm"]]) <= 0.01
+        # The flange is not over the knot: the tool's offset and roll put it elsewhere.
+        flange = fk(np.array(r.joints))
+        assert np.linalg.norm(flange[:2] - [k["x_mm"], k["y_mm"]]) == pytest.approx(np.hypot(12.0, 6.0), abs=0.01)
+        assert flange[2] - k["z_mm"] == pytest.approx(150.0, abs=0.01)
+
+
+def _program(*body: str) -> str:
+    return "\n".join([".PROGRAM t()", "    AUTO REAL i", *body, ".END", ""])
+
+
+GOOD = ("    TOOL TRANS(0, 0, 120)", "    SET p = TRANS(400, 0, 40, 0, 180, 0)")
+MALFORMED = [
+    ("unknown statement", _program(*GOOD, "    SIGNAL 1"), 5, "unknown statement"),
+    ("location function", _program(*GOOD, "    MOVE HERE"), 5, "unknown statement"),
+    ("dangling colon", _program(*GOOD, "    MOVES p:"), 5, "syntax"),
+    ("TRANS of 7", _program("    SET q = TRANS(1, 2, 3, 4, 5, 6, 7)"), 3, "syntax"),
+    ("declaration late", _program(*GOOD, "    AUTO REAL j"), 5, "syntax"),
+    ("FOR without END", _program("    FOR i = 1 TO 3", "        MOVE p"), 3, "syntax"),
+    ("END without FOR", _program(*GOOD, "    END"), 5, "syntax"),
+    ("no .END", ".PROGRAM t()\n    MOVE p\n", 2, "syntax"),
+    ("no .PROGRAM", "MOVE p\n.END\n", 1, "syntax"),
+    ("bad name", ".PROGRAM 1abc()\n.END\n", 1, "syntax"),
+    ("keyword as variable", _program("    SET trans = NULL"), 3, "syntax"),
+    ("not ascii", _program("    SET p = TRANS(400, 0, 40)  ; ü"), 3, "syntax"),
+]
+
+
+@pytest.mark.parametrize("name, text, line, kind", MALFORMED, ids=[m[0] for m in MALFORMED])
+def test_malformed_programs_are_refused_with_their_line(name, text, line, kind):
+    with pytest.raises(VplusError) as err:
+        parse_program(text)
+    assert err.value.line == line and err.value.kind == kind
+    assert str(err.value).startswith(f"line {line}: ")
+
+
+STOPS = [
+    ("undefined", _program(*GOOD, "    MOVE q"), 5, "undefined"),
+    ("out of reach", _program(*GOOD, "    MOVE p", "    MOVES TRANS(700, 0, 40, 0, 180, 0)"), 6, "unreachable"),
+    ("J3 stroke", _program(*GOOD, "    MOVE p", "    MOVES TRANS(400, 0, -80, 0, 180, 0)"), 6, "joint limit"),
+    ("tilted", _program(*GOOD, "    MOVE TRANS(400, 0, 40, 0, 90, 0)"), 5, "unreachable"),
+    ("index past the array", _program("    AUTO LOC a[2]", "    SET a[3] = NULL"), 4, "syntax"),
+    ("endless loop", _program("    FOR i = 1 TO 10000000", "        i = i", "    END"), 4, "limit"),
+    ("crawl", _program(*GOOD, "    SPEED 0.01 MMPS ALWAYS", "    MOVES p"), 6, "limit"),
+]
+
+
+@pytest.mark.parametrize("name, text, line, kind", STOPS, ids=[s[0] for s in STOPS])
+def test_runs_stop_at_the_line_that_cannot_run(name, text, line, kind):
+    report = Interpreter(parse_program(text), KinematicArm(np.array(HOME_Q)), max_statements=10_000).run()
+    assert report.fault is not None and (report.fault.line, report.fault.kind) == (line, kind), report.fault
+
+
+def test_physics_run_stops_at_the_unreachable_location_after_reaching_the_others():
+    text = _program(*GOOD, "    MOVE p", "    MOVES TRANS(420, 0, 40, 0, 180, 0)",
+                    "    MOVES TRANS(400, 0, -80, 0, 180, 0)", "    MOVES p")
+    report = run_under_physics(text)
+    assert [r.line for r in report.reached] == [5, 6]
+    assert report.fault.line == 7 and report.fault.kind == "joint limit" and "J3" in report.fault.reason
+    assert report.deviation()["max_mm"] <= 0.01

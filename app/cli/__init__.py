@@ -1,4 +1,4 @@
-"""The `contour-teach` console script: `teach` (headless run), `serve` (the web app), `export` (JSON, CSV, V+), `study` (SDD x DX), `scan` (a surface)."""
+"""The `contour-teach` console script: `teach` (headless run), `serve` (the web app), `export` (JSON, CSV, V+), `study` (SDD x DX), `scan` (a surface), `vplus run` (a .v2 program on the arm)."""
 
 from __future__ import annotations
 
@@ -11,6 +11,7 @@ from app.cli.export import add_export_parser
 from app.cli.scan import add_scan_parser
 from app.cli.study import add_study_parser
 from app.cli.teach import add_teach_parser
+from app.cli.vplus import add_vplus_parser
 
 
 def _serve(args: argparse.Namespace) -> int:
@@ -54,6 +55,7 @@ def build_parser() -> argparse.ArgumentParser:
     add_export_parser(subparsers)
     add_study_parser(subparsers)
     add_scan_parser(subparsers)
+    add_vplus_parser(subparsers)
     return parser
 
 
