@@ -128,7 +128,7 @@ def create(body: StudyIn, jobs: Jobs) -> dict[str, Any]:
 
 
 @router.get("", response_model=StudyList)
-def list_studies(jobs: Jobs, offset: Annotated[int, Query(ge=0)] = 0,
+def list_studies(jobs: Jobs, offset: Annotated[int, Query(ge=0, le=1_000_000_000)] = 0,
                  limit: Annotated[int, Query(ge=1, le=100)] = 20) -> dict[str, Any]:
     """Newest first, without rows."""
     items, total = jobs.records.page(offset, limit)
