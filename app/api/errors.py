@@ -1,7 +1,9 @@
 """The one place an error becomes an HTTP answer: a table from error class to status, installed as exception handlers.
 
-Routes raise the engine's (or the app's) typed errors and never pick a status themselves; Starlette
-looks an exception up along its class's MRO, so the most specific class in the table wins.
+Routes and the code under them raise typed errors (the engine's, the store's, the manager's, or the
+request-shape errors below) and never choose a status; Starlette looks an exception up along its
+class's MRO, so the most specific class in the table wins. A new kind of error gets one row here.
+Every answer is {"detail": "<what is wrong and how to fix it>"}.
 """
 
 from __future__ import annotations
@@ -9,19 +11,73 @@ from __future__ import annotations
 from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
+from pydantic import BaseModel
 
-from app.sessions.manager import SessionError
-from sim.errors import ConfigError, MeshError, MeshFormatUnsupported, MeshInvalid, MeshTooLarge, PartOutOfReach
+from app.parts.library import WorkpieceDeleted, WorkpieceLocked, WorkpieceNotFound
+from app.sessions.manager import CapReached, InvalidTransition, SessionError, SessionNotFound
+from app.sessions.playback_runs import PlaybackRefused
+from app.store.database import ProgramNotFound
+from app.store.documents import DocumentError
+from sim.errors import (
+    ConfigError,
+    ContourTeachError,
+    MeshError,
+    MeshFormatUnsupported,
+    MeshTooLarge,
+    PlaybackError,
+    UnreachableError,
+)
 
-# error class -> HTTP status. A new error kind gets one row here.
+
+class BodyTooLarge(ValueError):
+    """The request body is over the size the route accepts."""
+
+
+class MediaTypeUnsupported(ValueError):
+    """The request body is not of a content type the route reads."""
+
+
+class RequestInvalid(ValueError):
+    """The request's form, fields or query do not say what the route needs; the message says which."""
+
+
+class ErrorOut(BaseModel):
+    """Every refusal: one sentence saying what is wrong and how to fix it."""
+
+    detail: str
+
+
+# error class -> HTTP status
 STATUS: dict[type[Exception], int] = {
+    # the engine
+    ContourTeachError: 422,
     ConfigError: 422,
+    UnreachableError: 422,
+    PlaybackError: 422,
     MeshError: 422,
-    MeshInvalid: 422,
-    PartOutOfReach: 422,
     MeshFormatUnsupported: 415,
     MeshTooLarge: 413,
+    # the app
+    SessionError: 400,
+    SessionNotFound: 404,
+    InvalidTransition: 409,
+    CapReached: 429,
+    ProgramNotFound: 404,
+    DocumentError: 422,
+    PlaybackRefused: 422,
+    WorkpieceNotFound: 404,
+    WorkpieceDeleted: 410,
+    WorkpieceLocked: 409,
+    # the request's shape
+    BodyTooLarge: 413,
+    MediaTypeUnsupported: 415,
+    RequestInvalid: 422,
 }
+
+
+def status_of(exc: Exception) -> int:
+    """The table's status for `exc` (its most specific class in the table)."""
+    return next(STATUS[cls] for cls in type(exc).__mro__ if cls in STATUS)
 
 
 def _message(exc: Exception) -> str:
@@ -30,12 +86,7 @@ def _message(exc: Exception) -> str:
 
 
 async def _answer(_: Request, exc: Exception) -> JSONResponse:
-    status = next(STATUS[cls] for cls in type(exc).__mro__ if cls in STATUS)
-    return JSONResponse({"detail": _message(exc)}, status_code=status)
-
-
-async def _session_error(_: Request, exc: SessionError) -> JSONResponse:
-    return JSONResponse({"detail": exc.message}, status_code=exc.status)
+    return JSONResponse({"detail": _message(exc)}, status_code=status_of(exc))
 
 
 async def _validation_error(_: Request, exc: RequestValidationError) -> JSONResponse:
@@ -53,5 +104,4 @@ def install(app: FastAPI) -> None:
     """Register the table's handlers (and the request-validation wording) on `app`."""
     for cls in STATUS:
         app.add_exception_handler(cls, _answer)
-    app.add_exception_handler(SessionError, _session_error)
     app.add_exception_handler(RequestValidationError, _validation_error)

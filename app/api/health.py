@@ -1,13 +1,15 @@
 """Health resource: a cheap liveness probe that never touches the engine."""
 
-from fastapi import APIRouter, Request
+from fastapi import APIRouter
+
+from app.api.deps import ManagerDep
 
 router = APIRouter(tags=["health"])
 
 
 @router.get("/health")
-async def health(request: Request) -> dict:
-    sessions = request.app.state.sessions.list()
+async def health(manager: ManagerDep) -> dict:
+    sessions = manager.list()
     return {
         "status": "ok",
         "sessions": len(sessions),

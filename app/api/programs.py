@@ -4,15 +4,18 @@ from __future__ import annotations
 
 from typing import Annotated, Any, Literal
 
-from fastapi import APIRouter, Depends, HTTPException, Query, Request, Response
+from fastapi import APIRouter, Query, Request, Response
 from pydantic import BaseModel, ConfigDict, Field
 from starlette.concurrency import run_in_threadpool
 
+from app.api.deps import ManagerDep as Manager
+from app.api.deps import StoreDep
+from app.api.errors import BodyTooLarge
+from app.sessions.manager import InvalidTransition, json_safe
+from app.sessions.playback_runs import start_playback
+from app.store.database import Program
 from app.store.documents import MAX_DOCUMENT_BYTES, DocumentError, check_document, clean_name, default_name, parse_document
 from app.store.downloads import FORMATS, content_disposition, render
-from app.sessions.playback_runs import PlaybackRefused, start_playback
-from app.sessions.manager import SessionManager, json_safe
-from app.store.database import Program, ProgramNotFound, Store
 
 router = APIRouter(prefix="/programs", tags=["programs"])
 
@@ -42,36 +45,6 @@ class PlaybackIn(BaseModel):
     speed_pct: float = Field(100.0, ge=1, le=100, description="the arm's programmed speed, like V+ SPEED [% of the joint maxima]")
 
 
-def get_store(request: Request) -> Store:
-    return request.app.state.store
-
-
-def get_manager(request: Request) -> SessionManager:
-    return request.app.state.sessions
-
-
-StoreDep = Annotated[Store, Depends(get_store)]
-Manager = Annotated[SessionManager, Depends(get_manager)]
-
-
-def _unprocessable(message: str) -> HTTPException:
-    return HTTPException(status_code=422, detail=message)
-
-
-def _name(value: Any, field: str = "name") -> str:
-    try:
-        return clean_name(value, field)
-    except DocumentError as exc:
-        raise _unprocessable(str(exc)) from None
-
-
-def _found(store: Store, program_id: str) -> Program:
-    try:
-        return store.get(program_id)
-    except ProgramNotFound as exc:
-        raise HTTPException(status_code=404, detail=str(exc)) from None
-
-
 def _detail(program: Program) -> dict[str, Any]:
     doc = program.document
     return {**program.summary(), "params": doc.get("params"), "workpiece": doc.get("workpiece"),
@@ -83,16 +56,16 @@ def save(body: SaveIn, store: StoreDep, manager: Manager) -> dict[str, Any]:
     """Keep a finished teaching session (state "done") as a program."""
     session = manager.get(body.session_id)  # SessionNotFound → 404
     if session.kind != "teach":
-        raise HTTPException(409, f"session {session.id!r} is a {session.kind} session; only a teaching session is saved as a program")
+        raise InvalidTransition(f"session {session.id!r} is a {session.kind} session; only a teaching session is saved as a program")
     if session.state != "done" or session.document is None:
         hint = ("wait until its state is \"done\"" if session.state in ("created", "running", "paused")
                 else "only a finished run has a program; teach it again")
-        raise HTTPException(409, f"session {session.id!r} is {session.state}, not done; {hint}")
+        raise InvalidTransition(f"session {session.id!r} is {session.state}, not done; {hint}")
     try:
         doc = check_document(json_safe(session.document))
     except DocumentError as exc:  # e.g. a run that recorded no knot
-        raise HTTPException(409, f"session {session.id!r} has no program to save: {exc}") from None
-    name = _name(body.name) if body.name is not None and body.name.strip() else default_name(doc)
+        raise InvalidTransition(f"session {session.id!r} has no program to save: {exc}") from None
+    name = clean_name(body.name, "name") if body.name is not None and body.name.strip() else default_name(doc)
     return _detail(store.add(name, doc, session_id=session.id))
 
 
@@ -108,20 +81,17 @@ async def import_document(request: Request, store: StoreDep,
     """Store a path document sent as the JSON body (as downloaded, or from `contour-teach teach --out`)."""
     declared = request.headers.get("content-length")
     if declared is not None and declared.isdigit() and int(declared) > MAX_DOCUMENT_BYTES:
-        raise HTTPException(413, f"the document is {declared} bytes; at most {MAX_DOCUMENT_BYTES} are accepted")
+        raise BodyTooLarge(f"the document is {declared} bytes; at most {MAX_DOCUMENT_BYTES} are accepted")
     # Read the body ourselves (not a pydantic model): json would accept NaN, and a model would turn
     # a bad document into a list of type errors instead of one sentence about the path document.
     chunks, size = [], 0
     async for chunk in request.stream():
         size += len(chunk)
         if size > MAX_DOCUMENT_BYTES:
-            raise HTTPException(413, f"the document is over {MAX_DOCUMENT_BYTES} bytes; that many are accepted at most")
+            raise BodyTooLarge(f"the document is over {MAX_DOCUMENT_BYTES} bytes; that many are accepted at most")
         chunks.append(chunk)
-    try:
-        doc = parse_document(b"".join(chunks))
-    except DocumentError as exc:
-        raise _unprocessable(str(exc)) from None
-    label = _name(name) if name is not None and name.strip() else default_name(doc)
+    doc = parse_document(b"".join(chunks))
+    label = clean_name(name, "name") if name is not None and name.strip() else default_name(doc)
     # The store is synchronous (a short transaction); keep the event loop free while it runs.
     program = await run_in_threadpool(store.add, label, doc, None)
     return _detail(program)
@@ -137,24 +107,17 @@ def list_programs(store: StoreDep, offset: Annotated[int, Query(ge=0, le=10**9)]
 
 @router.get("/{program_id}")
 def get_program(program_id: str, store: StoreDep) -> dict[str, Any]:
-    return _detail(_found(store, program_id))
+    return _detail(store.get(program_id))
 
 
 @router.patch("/{program_id}")
 def rename(program_id: str, body: RenameIn, store: StoreDep) -> dict[str, Any]:
-    name = _name(body.name)
-    try:
-        return store.rename(program_id, name).summary()
-    except ProgramNotFound as exc:
-        raise HTTPException(404, str(exc)) from None
+    return store.rename(program_id, clean_name(body.name, "name")).summary()
 
 
 @router.delete("/{program_id}", status_code=204)
 def delete(program_id: str, store: StoreDep) -> Response:
-    try:
-        store.delete(program_id)
-    except ProgramNotFound as exc:
-        raise HTTPException(404, str(exc)) from None
+    store.delete(program_id)
     return Response(status_code=204)
 
 
@@ -162,7 +125,7 @@ def delete(program_id: str, store: StoreDep) -> Response:
 def export(program_id: str, store: StoreDep,
            format: Annotated[Literal["json", "csv", "vplus"], Query(description=" | ".join(FORMATS))] = "json") -> Response:
     """The program as a download: the path document, one CSV row per knot, or a V+ program."""
-    program = _found(store, program_id)
+    program = store.get(program_id)
     download = render(program.document, format, program.name)
     return Response(download.text, media_type=download.media_type,
                     headers={"Content-Disposition": content_disposition(download.filename)})
@@ -172,9 +135,6 @@ def export(program_id: str, store: StoreDep,
 def playback(program_id: str, store: StoreDep, manager: Manager, body: PlaybackIn | None = None) -> dict[str, Any]:
     """Replay the program on the simulated arm: a session of kind "playback", watched at /api/sessions/{id}."""
     body = body or PlaybackIn()
-    program = _found(store, program_id)
-    try:
-        session = start_playback(manager, program.id, program.document, body.mode, body.speed, body.speed_pct)
-    except PlaybackRefused as exc:
-        raise _unprocessable(str(exc)) from None
+    program = store.get(program_id)
+    session = start_playback(manager, program.id, program.document, body.mode, body.speed, body.speed_pct)
     return session.detail()

@@ -6,11 +6,14 @@ import asyncio
 from collections.abc import AsyncIterable
 from typing import Annotated, Any, Literal
 
-from fastapi import APIRouter, Depends, Request, Response
+from fastapi import APIRouter, Request, Response
 from fastapi.sse import EventSourceResponse, ServerSentEvent
 from pydantic import BaseModel, ConfigDict, Field
 
-from app.sessions.manager import TERMINAL_STATES, ManagedSession, SessionManager
+from app.api.deps import ManagerDep as Manager
+from app.api.deps import SessionDep as Session
+from app.api.deps import ViewerDep
+from app.sessions.manager import TERMINAL_STATES
 
 router = APIRouter(prefix="/sessions", tags=["sessions"])
 
@@ -73,20 +76,6 @@ class SessionIn(BaseModel):
         return params
 
 
-def get_manager(request: Request) -> SessionManager:
-    return request.app.state.sessions
-
-
-Manager = Annotated[SessionManager, Depends(get_manager)]
-
-
-def get_session(session_id: str, manager: Manager) -> ManagedSession:
-    return manager.get(session_id)
-
-
-Session = Annotated[ManagedSession, Depends(get_session)]
-
-
 @router.get("/defaults")
 def defaults(request: Request) -> dict[str, Any]:
     """The engine's default parameters (the paper's run), to prefill a form."""
@@ -138,9 +127,9 @@ def stop(session: Session) -> dict[str, Any]:
 
 
 @router.post("/{session_id}/view")
-def view(session: Session, request: Request) -> dict[str, Any]:
+def view(session: Session, viewer: ViewerDep) -> dict[str, Any]:
     """Make the shared 3D viewer show this session."""
-    request.app.state.viewer.show(session)
+    viewer.show(session)
     return {"id": session.id, "viewing": True}
 
 

@@ -7,7 +7,7 @@ from collections.abc import AsyncGenerator
 from pathlib import PurePosixPath
 from typing import Any
 
-from fastapi import APIRouter, HTTPException, Request, Response
+from fastapi import APIRouter, Request, Response
 from pydantic import BaseModel, ConfigDict, Field
 from sqlmodel import Session as DbSession
 from sqlmodel import func, select
@@ -15,11 +15,15 @@ from starlette.concurrency import run_in_threadpool
 from starlette.datastructures import UploadFile
 from starlette.formparsers import MultiPartException, MultiPartParser
 
-from app.store.documents import DocumentError, clean_name
-from app.store.downloads import content_disposition, safe_filename
+from app.api.deps import CatalogueDep, LibraryDep, ManagerDep, SettingsDep, StoreDep, ViewerDep, WorkpieceDep
+from app.api.errors import BodyTooLarge, MediaTypeUnsupported, RequestInvalid
+from app.parts.library import WorkpieceLocked
 from app.sessions.manager import LIVE_STATES
 from app.store.database import Program
+from app.store.documents import clean_name
+from app.store.downloads import content_disposition, safe_filename
 from sim.config import ConfigError, Placement
+from sim.errors import MeshFormatUnsupported
 from sim.parts.mesh_formats import FILE_TYPES
 from sim.parts.mesh_loading import UNITS_TO_MM, load_user_mesh
 
@@ -74,31 +78,20 @@ def _row(wp: Any) -> dict[str, Any]:
     }
 
 
-def _detail(request: Request, wp: Any) -> dict[str, Any]:
+def _detail(library: Any, wp: Any) -> dict[str, Any]:
     out = {**_row(wp), "faces": int(len(wp.mesh.faces)),
            "placement": {"x_mm": wp.placement.x_mm, "y_mm": wp.placement.y_mm, "yaw_deg": wp.placement.yaw_deg},
            "warnings": []}
-    record = request.app.state.library.records.get(wp.id)
+    record = library.records.get(wp.id)
     if record is not None:
         out.update(warnings=record["warnings"], source=record["source"], created_at=record["created_at"])
     return out
 
 
-def _find(request: Request, workpiece_id: str) -> Any:
-    wp = request.app.state.workpieces.get(workpiece_id)
-    if wp is not None:
-        return wp
-    tomb = request.app.state.library.tombstone(workpiece_id)
-    if tomb is not None:
-        raise HTTPException(410, f"workpiece {workpiece_id!r} ({tomb['name']}) was deleted; programs taught on it "
-                                 "keep their path documents; upload the part again to teach on it")
-    raise HTTPException(404, f"no workpiece with id {workpiece_id!r}; GET /api/workpieces lists them")
-
-
 @router.get("")
-def list_workpieces(request: Request) -> list[dict[str, Any]]:
+def list_workpieces(catalogue: CatalogueDep) -> list[dict[str, Any]]:
     """Built-ins first, then uploads in the order they came."""
-    return [_row(wp) for wp in request.app.state.workpieces.values()]
+    return [_row(wp) for wp in catalogue.values()]
 
 
 # --- upload -----------------------------------------------------------------------------------------
@@ -126,9 +119,9 @@ def _number(form: dict[str, Any], field: str) -> float:
     try:
         value = float(raw)
     except (TypeError, ValueError):
-        raise HTTPException(422, f"{field}: {str(raw)[:40]!r} is not a number; give a number from {lo:g} to {hi:g}") from None
+        raise ConfigError(field, f"{str(raw)[:40]!r} is not a number; give a number from {lo:g} to {hi:g}") from None
     if not math.isfinite(value) or not lo <= value <= hi:
-        raise HTTPException(422, f"{field}: {str(raw)[:40]!r} is out of range; give a finite number from {lo:g} to {hi:g}")
+        raise ConfigError(field, f"{str(raw)[:40]!r} is out of range; give a finite number from {lo:g} to {hi:g}")
     return value
 
 
@@ -137,15 +130,16 @@ def _file_type(form: dict[str, Any], upload: UploadFile) -> str:
     if isinstance(declared, str) and declared.strip():
         kind = declared.strip().lower().lstrip(".")
         if kind not in FILE_TYPES:
-            raise HTTPException(415, f"file_type {declared[:20]!r} is not supported: give one of {', '.join(FILE_TYPES)}")
+            raise MeshFormatUnsupported(f"file_type {declared[:20]!r} is not supported: give one of {', '.join(FILE_TYPES)}")
         return kind
     # The user's file name is only looked up in the whitelist, never used as a path or passed on.
     base = PurePosixPath((upload.filename or "").replace("\\", "/")).name
     ext = base.rsplit(".", 1)[-1].lower() if "." in base else ""
     if ext not in FILE_TYPES:
         shown = f"'.{ext[:10]}'" if ext else "no extension"
-        raise HTTPException(415, f"the file has {shown}; upload an .stl, .obj, .ply or .glb file "
-                                 "(archives are not accepted), or set file_type")
+        exts = [f".{t}" for t in FILE_TYPES]
+        raise MeshFormatUnsupported(f"the file has {shown}; upload an {', '.join(exts[:-1])} or {exts[-1]} file "
+                                    "(archives are not accepted), or set file_type")
     return ext
 
 
@@ -154,70 +148,66 @@ def _name(form: dict[str, Any], upload: UploadFile) -> str:
     if not (isinstance(raw, str) and raw.strip()):
         stem = PurePosixPath((upload.filename or "").replace("\\", "/")).name.rsplit(".", 1)[0]
         raw = stem or "uploaded part"
-    try:
-        return clean_name(raw, "name")
-    except DocumentError as exc:
-        raise HTTPException(422, str(exc)) from None
+    return clean_name(raw, "name")
 
 
 @router.post("", status_code=201, openapi_extra=_UPLOAD_BODY)
-async def upload(request: Request) -> dict[str, Any]:
+async def upload(request: Request, settings: SettingsDep, library: LibraryDep, catalogue: CatalogueDep) -> dict[str, Any]:
     """Upload a part as multipart/form-data (see the request body); 201 with its id, faces, placed bounds and warnings.
 
     413 over `max_upload_mb`; 415 for a type outside STL/OBJ/PLY/GLB or an archive; 422 for anything
     wrong with the content (empty, garbage, NaN/inf, too many faces, too small or large, out of reach)
     or a bad placement field. A refused upload writes nothing.
     """
-    settings = request.app.state.settings
     max_bytes = int(settings.max_upload_mb * 1_000_000)
     limit = max_bytes + _FORM_OVERHEAD_BYTES
     too_big = f"the upload is over the limit of {settings.max_upload_mb:g} MB: decimate the mesh or export it as binary STL"
     declared = request.headers.get("content-length", "")
     if declared.isdigit() and int(declared) > limit:
-        raise HTTPException(413, too_big)  # refused before reading a byte
+        raise BodyTooLarge(too_big)  # refused before reading a byte
     ctype = request.headers.get("content-type", "")
     if not ctype.startswith("multipart/form-data"):
-        raise HTTPException(415, "send the part as multipart/form-data with the mesh in the field 'file'")
+        raise MediaTypeUnsupported("send the part as multipart/form-data with the mesh in the field 'file'")
     parser = MultiPartParser(request.headers, _limited(request, limit), max_files=1, max_fields=len(_FIELDS),
                              max_part_size=64 * 1024)
     try:
         form_data = await parser.parse()
     except _TooLarge:
-        raise HTTPException(413, too_big) from None
+        raise BodyTooLarge(too_big) from None
     except (MultiPartException, KeyError, ValueError) as exc:
         why = exc.message if isinstance(exc, MultiPartException) else "no multipart boundary"
-        raise HTTPException(422, f"the form could not be read ({why}); send at most one file in 'file' "
-                                 f"and only the fields {', '.join(_FIELDS)}") from None
+        raise RequestInvalid(f"the form could not be read ({why}); send at most one file in 'file' "
+                             f"and only the fields {', '.join(_FIELDS)}") from None
     try:
         form = {k: v for k, v in form_data.multi_items()}
         unknown = sorted(set(form) - set(_FIELDS))
         if unknown:
-            raise HTTPException(422, f"unknown form field {unknown[0][:40]!r}; allowed: {', '.join(_FIELDS)}")
+            raise RequestInvalid(f"unknown form field {unknown[0][:40]!r}; allowed: {', '.join(_FIELDS)}")
         upload_file = form.get("file")
         if not isinstance(upload_file, UploadFile):
-            raise HTTPException(422, "file: missing; send the mesh as a file in the form field 'file'")
+            raise RequestInvalid("file: missing; send the mesh as a file in the form field 'file'")
         file_type = _file_type(form, upload_file)
         units = str(form.get("units") or "mm").strip()
         if units not in UNITS_TO_MM:
-            raise HTTPException(422, f"units: {units[:20]!r} is not known; give 'mm' (default) or 'm'")
+            raise ConfigError("units", f"{units[:20]!r} is not known; give one of {', '.join(repr(u) for u in UNITS_TO_MM)} ('mm' is the default)")
         name = _name(form, upload_file)
         x, y, yaw = (_number(form, f) for f in ("x_mm", "y_mm", "yaw_deg"))
         try:
             placement = Placement(x_mm=x, y_mm=y, yaw_deg=yaw).validate()
-        except ConfigError as exc:
-            raise HTTPException(422, f"x_mm, y_mm: {exc}") from None
+        except ConfigError as exc:  # the form's fields are x_mm and y_mm, not the engine's "placement"
+            raise ConfigError("x_mm, y_mm", str(exc)) from None
         data = await upload_file.read(max_bytes + 1)
     finally:
         await form_data.close()
 
     def build():
         loaded = load_user_mesh(data, file_type, units=units, max_faces=settings.max_faces, max_bytes=max_bytes)
-        return request.app.state.library.add(loaded, placement, name)
+        return library.add(loaded, placement, name)
 
     # Parsing, placing, the ray grid and the file writes are CPU and disk work: off the event loop.
     # A refused mesh raises the engine's MeshError kind, which app/api/errors.py answers.
     workpiece, record = await run_in_threadpool(build)
-    request.app.state.workpieces[workpiece.id] = workpiece
+    catalogue[workpiece.id] = workpiece
     return {"id": workpiece.id, "name": workpiece.name, "faces": record["faces"],
             "bounds_mm": _bounds_mm(workpiece), "warnings": record["warnings"], **{
                 k: v for k, v in _row(workpiece).items() if k not in ("id", "name", "bounds_mm")}}
@@ -227,23 +217,23 @@ async def upload(request: Request) -> dict[str, Any]:
 
 
 @router.get("/{workpiece_id}")
-def get_workpiece(workpiece_id: str, request: Request) -> dict[str, Any]:
+def get_workpiece(wp: WorkpieceDep, library: LibraryDep) -> dict[str, Any]:
     """Details of a part: bounds, faces, placement, default line; 410 for a deleted upload."""
-    return _detail(request, _find(request, workpiece_id))
+    return _detail(library, wp)
 
 
 @router.get("/{workpiece_id}/mesh", response_class=Response,
             responses={200: {"content": {"model/stl": {}}, "description": "binary STL of the placed part [mm]"}})
-def download_mesh(workpiece_id: str, request: Request) -> Response:
+def download_mesh(wp: WorkpieceDep) -> Response:
     """The part as placed on the table, world millimetres, binary STL."""
-    wp = _find(request, workpiece_id)
     data = wp.mesh.export(file_type="stl")
     return Response(data, media_type="model/stl",
                     headers={"Content-Disposition": content_disposition(safe_filename(wp.name, "stl", "workpiece"))})
 
 
 @router.delete("/{workpiece_id}")
-def delete_workpiece(workpiece_id: str, request: Request) -> dict[str, Any]:
+def delete_workpiece(wp: WorkpieceDep, manager: ManagerDep, store: StoreDep, library: LibraryDep,
+                     catalogue: CatalogueDep) -> dict[str, Any]:
     """Delete an uploaded part (its mesh files go); built-ins cannot be deleted (409).
 
     Programs taught on the part are kept: each holds its full path document (knots, metrics and the
@@ -251,18 +241,17 @@ def delete_workpiece(workpiece_id: str, request: Request) -> dict[str, Any]:
     marked as deleted (GET /api/workpieces/{id} answers 410 naming it), and the answer says how many
     programs refer to it. A session still created, running or paused on the part must be stopped first (409).
     """
-    wp = _find(request, workpiece_id)
+    workpiece_id = wp.id
     if wp.kind != "upload":
-        raise HTTPException(409, f"{wp.name!r} is a built-in part and cannot be deleted; only uploaded parts can")
-    live = [s.id for s in request.app.state.sessions.list()
+        raise WorkpieceLocked(f"{wp.name!r} is a built-in part and cannot be deleted; only uploaded parts can")
+    live = [s.id for s in manager.list()
             if s.config.workpiece_id == workpiece_id and s.state in LIVE_STATES]
     if live:
-        raise HTTPException(409, f"session {live[0][:8]} is still using this part; stop or delete it first")
-    store = request.app.state.store
+        raise WorkpieceLocked(f"session {live[0][:8]} is still using this part; stop or delete it first")
     with DbSession(store.engine) as db:
         kept = int(db.exec(select(func.count()).select_from(Program).where(Program.workpiece_id == workpiece_id)).one())
-    request.app.state.workpieces.pop(workpiece_id, None)
-    tomb = request.app.state.library.delete(workpiece_id, kept)
+    catalogue.pop(workpiece_id, None)
+    tomb = library.delete(workpiece_id, kept)
     return {"id": workpiece_id, "name": tomb["name"], "deleted": True, "programs_kept": kept}
 
 
@@ -273,9 +262,8 @@ class PreviewIn(BaseModel):
 
 
 @router.post("/{workpiece_id}/preview")
-def preview(workpiece_id: str, request: Request, body: PreviewIn | None = None) -> dict[str, Any]:
+def preview(wp: WorkpieceDep, viewer: ViewerDep, body: PreviewIn | None = None) -> dict[str, Any]:
     """Show the part (and the line to teach) in the 3D viewer without a session; clicks on it become picks."""
-    wp = _find(request, workpiece_id)
     body = body or PreviewIn()
-    request.app.state.viewer.preview(wp, body.start_mm, body.end_mm)
+    viewer.preview(wp, body.start_mm, body.end_mm)
     return {"id": wp.id, "previewing": True}

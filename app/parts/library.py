@@ -27,6 +27,18 @@ ID_RE = re.compile(r"^up-[0-9a-f]{12}$")
 _RELOAD_MAX_FACES = 10_000_000
 
 
+class WorkpieceNotFound(LookupError):
+    """No part with that id in the catalogue (built-ins and uploads)."""
+
+
+class WorkpieceDeleted(WorkpieceNotFound):
+    """The id was an uploaded part that has been deleted; the message names it."""
+
+
+class WorkpieceLocked(Exception):
+    """The part cannot be deleted now: a built-in, or a live session still teaches on it."""
+
+
 def new_id() -> str:
     return "up-" + uuid.uuid4().hex[:12]
 
@@ -154,4 +166,4 @@ class WorkpieceLibrary:
             return None
 
 
-__all__ = ["ID_RE", "WorkpieceLibrary", "new_id"]
+__all__ = ["ID_RE", "WorkpieceDeleted", "WorkpieceLibrary", "WorkpieceLocked", "WorkpieceNotFound", "new_id"]

@@ -37,9 +37,7 @@ def json_safe(value: Any) -> Any:
 
 
 class SessionError(Exception):
-    """A request the manager refuses; `status` is the HTTP status the API maps it to."""
-
-    status = 400
+    """A request the manager refuses; `message` says why (app/api/errors.py picks the HTTP status)."""
 
     def __init__(self, message: str):
         super().__init__(message)
@@ -47,15 +45,15 @@ class SessionError(Exception):
 
 
 class SessionNotFound(SessionError):
-    status = 404
+    """No session with that id (never created, deleted, or forgotten as an old finished one)."""
 
 
 class InvalidTransition(SessionError):
-    status = 409
+    """The session's state does not allow what was asked (start a running one, save an unfinished one)."""
 
 
 class CapReached(SessionError):
-    status = 429
+    """All worker slots are held by live sessions."""
 
 
 class ManagedSession:

@@ -21,7 +21,7 @@ BUSY_TIMEOUT_MS = 10_000
 
 
 class ProgramNotFound(LookupError):
-    """No program with that id (the API maps it to 404)."""
+    """No program with that id."""
 
 
 class Program(SQLModel, table=True):
