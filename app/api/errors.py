@@ -23,6 +23,7 @@ from sim.errors import (
     ContourTeachError,
     MeshError,
     MeshFormatUnsupported,
+    MeshInvalid,
     MeshTooLarge,
     PlaybackError,
     UnreachableError,
@@ -55,6 +56,7 @@ STATUS: dict[type[Exception], int] = {
     UnreachableError: 422,
     PlaybackError: 422,
     MeshError: 422,
+    MeshInvalid: 422,
     MeshFormatUnsupported: 415,
     MeshTooLarge: 413,
     # the app
@@ -86,7 +88,11 @@ def _message(exc: Exception) -> str:
 
 
 async def _answer(_: Request, exc: Exception) -> JSONResponse:
-    return JSONResponse({"detail": _message(exc)}, status_code=status_of(exc))
+    body = {"detail": _message(exc)}
+    details = getattr(exc, "details", None)
+    if callable(details):  # e.g. the unit a refused size suggests, for the page's one-click retry
+        body.update(details())
+    return JSONResponse(body, status_code=status_of(exc))
 
 
 async def _validation_error(_: Request, exc: RequestValidationError) -> JSONResponse:
