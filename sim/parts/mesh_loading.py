@@ -125,11 +125,8 @@ def load_user_mesh(
     content or parameters.
     """
     check_file_type(file_type)
-    try:
-        check_units(units)
-        check_up_axis(up_axis)
-    except ValueError as exc:
-        raise MeshInvalid(str(exc)) from None
+    check_units(units)
+    check_up_axis(up_axis)
     if not isinstance(data, (bytes, bytearray, memoryview)):
         raise MeshInvalid("the mesh data is not bytes")
     data = bytes(data)

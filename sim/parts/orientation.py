@@ -5,6 +5,8 @@ from __future__ import annotations
 import numpy as np
 import trimesh
 
+from sim.errors import MeshInvalid
+
 # The file's axis that becomes the table's +Z; "auto" lays the part on its largest flat footprint.
 UP_AXES = ("z", "y", "x", "-z", "-y", "-x")
 UP_AXIS_CHOICES = (*UP_AXES, "auto")
@@ -23,9 +25,9 @@ _AXIS_INDEX = {"x": 0, "y": 1, "z": 2}
 
 
 def check_up_axis(up_axis: str) -> str:
-    """`up_axis` if known, else ValueError with the allowed ones."""
+    """`up_axis` if known, else MeshInvalid with the allowed ones."""
     if up_axis not in UP_AXIS_CHOICES:
-        raise ValueError(f"up_axis {str(up_axis)[:20]!r} is not known; give one of {', '.join(UP_AXIS_CHOICES)} "
+        raise MeshInvalid(f"up_axis {str(up_axis)[:20]!r} is not known; give one of {', '.join(UP_AXIS_CHOICES)} "
                          "(z is the default; auto lays the part on its largest flat side)")
     return up_axis
 

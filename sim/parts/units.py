@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from sim.errors import MeshInvalid
+
 # Millimetres per file unit. The order is the order alternatives are offered in: a size that fits
 # several units gets the most common reading first (a "5" part is far likelier 5 in than 5 cm).
 UNITS_TO_MM: dict[str, float] = {"mm": 1.0, "in": 25.4, "m": 1000.0, "cm": 10.0, "ft": 304.8}
@@ -33,9 +35,9 @@ class UnitSuggestion:
 
 
 def check_units(units: str) -> str:
-    """`units` if known, else ValueError with the allowed ones."""
+    """`units` if known, else MeshInvalid with the allowed ones."""
     if units not in UNITS_TO_MM:
-        raise ValueError(f"units {str(units)[:20]!r} is not known; give one of {', '.join(repr(u) for u in UNITS_TO_MM)} ('mm' is the default)")
+        raise MeshInvalid(f"units {str(units)[:20]!r} is not known; give one of {', '.join(repr(u) for u in UNITS_TO_MM)} ('mm' is the default)")
     return units
 
 
