@@ -26,13 +26,28 @@ class SettleTimeout(ContourTeachError, RuntimeError):
     """The arm did not come to rest within the configured time."""
 
 
-class TeachFault(ContourTeachError, RuntimeError):
-    """The session stopped itself: `kind` is clearance, unreachable, max_steps or settle."""
+class EngineFault(ContourTeachError, RuntimeError):
+    """A run (teaching or playback) stopped itself; `kind` says why, `message` says what to change.
+
+    Kinds: clearance (a sensor face would come too near the part), unreachable (a pose outside the
+    arm's limits), settle (the arm did not come to rest), max_moves (the move limit ran out: the run
+    is partial, its knots are kept)."""
 
     def __init__(self, kind: str, message: str):
         super().__init__(f"{kind}: {message}")
         self.kind = kind
         self.message = message
+
+    def to_dict(self) -> dict[str, str]:
+        """As a path document's `fault`."""
+        return {"kind": self.kind, "message": self.message}
+
+
+TeachFault = EngineFault  # the name teaching code has always caught; the same class
+
+
+class DocumentError(ContourTeachError, ValueError):
+    """A path document or knot we refuse; the message names the field and how to fix it."""
 
 
 class PlaybackError(ContourTeachError, ValueError):

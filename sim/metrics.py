@@ -28,4 +28,9 @@ def tracking_metrics(truth_z_mm, traced_z_mm, s_mm) -> dict[str, float | int]:
     }
 
 
+def knot_metrics(knots) -> dict[str, float | int]:
+    """tracking_metrics of sim.path.Knot objects: truth w_i, traced z_i and s along the line."""
+    return tracking_metrics([k.truth_z_mm for k in knots], [k.surface_z_mm for k in knots], [k.s_mm for k in knots])
+
+
 PAPER_RESULT = {"n": 35, "mse_mm2": 13.7015, "std_mm": 4.1247, "span_mm": 80.0, "sdd_mm": 2.21}

@@ -3,12 +3,14 @@
 from __future__ import annotations
 
 import io
-from typing import Any, Callable
+from typing import Callable
 
 import numpy as np
 
+from sim.path import PathDocument
 
-def plot_png(doc: dict[str, Any], truth_along_path: Callable[[np.ndarray], np.ndarray] | None = None) -> bytes:
+
+def plot_png(doc: PathDocument, truth_along_path: Callable[[np.ndarray], np.ndarray] | None = None) -> bytes:
     """Two panels (Fig. 11 and Fig. 12 of the paper) from a path document; returns PNG bytes.
 
     truth_along_path(s_mm) -> height [mm] draws the true contour densely; without it the knots' w_i are joined."""
@@ -17,15 +19,15 @@ def plot_png(doc: dict[str, Any], truth_along_path: Callable[[np.ndarray], np.nd
     matplotlib.use("Agg")  # no display on servers
     import matplotlib.pyplot as plt
 
-    knots = doc["knots"]
-    s = np.array([k["s_mm"] for k in knots])
-    z = np.array([k["surface_z_mm"] for k in knots])
-    w = np.array([k["truth_z_mm"] for k in knots])
-    e = np.array([k["error_mm"] for k in knots])
-    m = doc.get("metrics", {})
+    knots = doc.knots
+    s = np.array([k.s_mm for k in knots])
+    z = np.array([k.surface_z_mm for k in knots])
+    w = np.array([k.truth_z_mm for k in knots])
+    e = np.array([k.error_mm for k in knots])
+    m = doc.metrics or {}
     fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(7.5, 7.0), dpi=100)
     if truth_along_path is not None and len(s):
-        ss = np.linspace(0.0, max(float(s.max()), doc["params"]["path"]["length_mm"]), 600)
+        ss = np.linspace(0.0, max(float(s.max()), doc.params["path"]["length_mm"]), 600)
         ax1.plot(ss, truth_along_path(ss), color="0.3", lw=1.5, label="true contour")
     else:
         ax1.plot(s, w, color="0.3", lw=1.5, label="true contour (at knots)")

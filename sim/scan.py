@@ -13,7 +13,7 @@ from typing import Any, Callable
 import numpy as np
 
 from sim.config import TeachConfig
-from sim.metrics import tracking_metrics
+from sim.metrics import knot_metrics
 from sim.teach import TeachSession
 from sim.parts.workpieces import Workpiece, make_builtin
 
@@ -33,17 +33,17 @@ def scan(base: TeachConfig, lines: int, spacing_mm: float, workpiece: Workpiece 
         offset = (k - (lines - 1) / 2.0) * spacing_mm
         s0 = np.asarray(start, dtype=float) + offset * across
         path = dataclasses.replace(base.path, start_mm=(float(s0[0]), float(s0[1])), yaw_deg=float(yaw))
-        doc = TeachSession(dataclasses.replace(base, path=path), workpiece=part).run()
-        knots = doc["knots"]
-        all_knots += knots
-        points += [[q["x_mm"], q["y_mm"], q["surface_z_mm"]] for q in knots]
-        row = {"line": k, "offset_mm": offset, "start_mm": [float(s0[0]), float(s0[1])], "metrics": doc["metrics"],
-               "fault": doc["fault"]}
+        session = TeachSession(dataclasses.replace(base, path=path), workpiece=part)
+        session.run()
+        doc = session.path_document()
+        all_knots += doc.knots
+        points += [[q.x_mm, q.y_mm, q.surface_z_mm] for q in doc.knots]
+        row = {"line": k, "offset_mm": offset, "start_mm": [float(s0[0]), float(s0[1])], "metrics": doc.metrics,
+               "fault": doc.fault}
         per_line.append(row)
         if on_line is not None:
             on_line(k, row)
-    overall = tracking_metrics([q["truth_z_mm"] for q in all_knots], [q["surface_z_mm"] for q in all_knots],
-                               [q["s_mm"] for q in all_knots])
+    overall = knot_metrics(all_knots)
     return {"format": "contour-teach/scan@1", "workpiece": part.describe(), "params": base.to_dict(),
             "lines": per_line, "points_mm": points, "metrics": overall}
 

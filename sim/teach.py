@@ -5,13 +5,8 @@ D(i+1) composed onto P(i) (Eq. 10), turned into the flange pose T4 (Eq. 9), solv
 under MuJoCo physics until the arm settles; the two sensors are then read at rest and decide the next
 move. `step()` does one move (for a live, pausable caller), `run()` goes to the end.
 
-Knot fields (mm, deg): `i`; `s_mm` (measured TCP along the path from the contour start); the TCP
-`x_mm y_mm z_mm yaw_deg` from the simulated joints (like V+'s HERE); `commanded` (the pose asked
-for); `joints` [j1_deg, j2_deg, j3_mm, j4_deg]; `s1`, `s2` read at rest at the knot (and `s1_v`,
-`s2_v` in volts); `mode`, the move that brought the tool there (approach / descend / flat /
-ascend); `drive` and `t4` (4x4); `slope` and `slope_deg` of the segment from the previous knot;
-`surface_z_mm` = TCP z minus the sensing stand-off SR (sensor 1 switches on when the surface is SR
-below its face, the TCP), the traced height z_i; `truth_z_mm` (w_i) and `error_mm` (eps_i = w_i - z_i).
+Each knot is a sim.path.Knot (fields, units and meanings defined there); the run's result is a
+sim.path.PathDocument.
 """
 
 from __future__ import annotations
@@ -25,15 +20,14 @@ import numpy as np
 from sim.algorithms import make_algorithm
 from sim.config import COBRA_S600, TeachConfig
 from sim.kinematics import UnreachableError, fk, ik
-from sim.metrics import tracking_metrics
+from sim.metrics import knot_metrics
 from sim.motion import ArmDriver, SettleTimeout
 from sim.robot import GROUP_WORKPIECE, SENSOR_SITES, build_scene, home_data
 from sim.sensors import ProximitySwitch
 from sim.transforms import compose, drive_transform, pose_of, t4, tool_transform, trans, workobject_frame
 from sim.parts.workpieces import Workpiece, make_builtin
 from sim.errors import TeachFault  # noqa: F401 (re-exported: raised here, imported from here)
-
-PATH_FORMAT = "contour-teach/path@1"
+from sim.path import PATH_FORMAT, Knot, PathDocument, Pose, segment_slope  # noqa: F401 (PATH_FORMAT re-exported)
 
 
 
@@ -69,7 +63,7 @@ class TeachSession:
         self.phase = "start"  # start -> approach -> follow -> done
         self.mode = "approach"
         self.s1 = self.s2 = False
-        self.knots: list[dict[str, Any]] = []
+        self.knots: list[Knot] = []
         self.moves = 0
         self.fault: TeachFault | None = None
         self._geomgroup = np.zeros(6, dtype=np.uint8)
@@ -100,7 +94,7 @@ class TeachSession:
             return 0.1 * min(1.0, max(0.0, (self.approach_z_mm - self.p[2, 3]) / span))
         return 0.1 + 0.9 * min(1.0, (self.p[0, 3] - self.config.path.margin_mm) / self.travel_mm)
 
-    def step(self) -> dict[str, Any] | None:
+    def step(self) -> Knot | None:
         """One move under physics; returns the knot it recorded, if any. Faults end the session."""
         if self.done:
             return None
@@ -118,25 +112,20 @@ class TeachSession:
         return self.document()
 
     def metrics(self) -> dict[str, Any]:
-        k = self.knots
-        return tracking_metrics([q["truth_z_mm"] for q in k], [q["surface_z_mm"] for q in k],
-                                [q["s_mm"] for q in k])
+        return knot_metrics(self.knots)
 
-    def document(self) -> dict[str, Any]:
-        """The path document: the one format for the CLI, the API and the exports."""
+    def path_document(self) -> PathDocument:
+        """The typed path document: the one format for the CLI, the API and the exports."""
         params = self.config.to_dict()
         params["path"].update(start_mm=[float(v) for v in self.start_xy], yaw_deg=float(self.yaw_deg),
                               step_mm=float(self.step_mm), approach_height_mm=float(self.approach_z_mm))
-        return {
-            "format": PATH_FORMAT,
-            "params": params,
-            "workpiece": self.workpiece.describe(),
-            "knots": self.knots,
-            "metrics": self.metrics(),
-            "fault": None if self.fault is None else {"kind": self.fault.kind, "message": self.fault.message},
-            "sim_time_s": self.time_s,
-            "physics_steps": self.driver.steps_taken,
-        }
+        return PathDocument(knots=list(self.knots), params=params, workpiece=self.workpiece.describe(),
+                            metrics=self.metrics(), fault=None if self.fault is None else self.fault.to_dict(),
+                            sim_time_s=self.time_s, physics_steps=self.driver.steps_taken)
+
+    def document(self) -> dict[str, Any]:
+        """The path document as JSON-ready data (PathDocument.to_dict)."""
+        return self.path_document().to_dict()
 
     def beams_mm(self) -> list[tuple[np.ndarray, np.ndarray, bool]]:
         """For each sensor: beam start and end [mm] (the hit point, or SR long if nothing is near) and state."""
@@ -164,7 +153,7 @@ class TeachSession:
 
     # --- the loop ----------------------------------------------------------------------------
 
-    def _step(self) -> dict[str, Any] | None:
+    def _step(self) -> Knot | None:
         if self.moves >= self.config.path.max_steps:
             raise TeachFault("max_steps", f"stopped after {self.moves} moves (path.max_steps); "
                                           "raise it or shorten the contour")
@@ -276,7 +265,7 @@ class TeachSession:
             return None
         return (top - dist) * 1000.0
 
-    def _record(self, t4m: np.ndarray, mode: str) -> dict[str, Any]:
+    def _record(self, t4m: np.ndarray, mode: str) -> Knot:
         # The knot's drive transform is the whole motion since the previous knot (one Table-1 move,
         # or a search's forward step and probes): P(i+1) = P(i) D(i+1) holds between knots.
         d = np.linalg.inv(self._p_knot) @ self.p
@@ -290,24 +279,16 @@ class TeachSession:
         truth = float(self.workpiece.height_mm(x, y))
         if self.knots:
             prev = self.knots[-1]
-            ds = s - prev["s_mm"]
-            slope = (z - prev["z_mm"]) / ds if abs(ds) > 1e-9 else math.copysign(math.inf, z - prev["z_mm"])
+            slope, slope_deg = segment_slope(s - prev.s_mm, z - prev.z_mm)
         else:
-            slope = 0.0
-        knot = {
-            "i": len(self.knots), "s_mm": s,
-            "x_mm": x, "y_mm": y, "z_mm": z, "yaw_deg": yaw,
-            "commanded": {"x_mm": float(cmd[0]), "y_mm": float(cmd[1]), "z_mm": float(cmd[2]),
-                          "yaw_deg": float(cmd[3])},
-            "joints": [float(v) for v in q],
-            "s1": bool(self.s1), "s2": bool(self.s2),
-            "s1_v": self.switches[0].volts, "s2_v": self.switches[1].volts,
-            "mode": mode,
-            "drive": d.tolist(), "t4": t4m.tolist(),
-            "slope": float(slope) if math.isfinite(slope) else None,
-            "slope_deg": float(math.degrees(math.atan(slope))) if math.isfinite(slope) else 90.0,
-            "surface_z_mm": surface, "truth_z_mm": truth, "error_mm": truth - surface,
-            "t_s": self.time_s,
-        }
+            slope, slope_deg = 0.0, 0.0
+        knot = Knot(
+            i=len(self.knots), s_mm=s, x_mm=x, y_mm=y, z_mm=z, yaw_deg=yaw,
+            commanded=Pose(*(float(v) for v in cmd)),
+            joints=[float(v) for v in q],
+            s1=bool(self.s1), s2=bool(self.s2), s1_v=self.switches[0].volts, s2_v=self.switches[1].volts,
+            mode=mode, drive=d.tolist(), t4=t4m.tolist(), slope=slope, slope_deg=slope_deg,
+            surface_z_mm=surface, truth_z_mm=truth, error_mm=truth - surface, t_s=self.time_s,
+        )
         self.knots.append(knot)
         return knot

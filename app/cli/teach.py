@@ -9,7 +9,8 @@ import sys
 from pathlib import Path
 
 from sim.config import ConfigError, PathConfig, ToolConfig, TeachConfig
-from sim.metrics import PAPER_RESULT, tracking_metrics
+from sim.metrics import PAPER_RESULT, knot_metrics
+from sim.path import PathDocument, follow_knots
 
 _T, _P = ToolConfig(), PathConfig()
 
@@ -127,8 +128,8 @@ class _ProgressBar:
             self.stream.write("\n")
 
 
-def summary_table(doc: dict) -> str:
-    m = doc["metrics"]
+def summary_table(typed: PathDocument) -> str:
+    m = typed.metrics
     rows = [
         ("knots", f"{m['n']}", f"{PAPER_RESULT['n']}"),
         ("span [mm]", f"{m['span_mm']:.2f}", f"{PAPER_RESULT['span_mm']:.0f} (measuring distance)"),
@@ -138,17 +139,16 @@ def summary_table(doc: dict) -> str:
         ("rms of e [mm]", f"{m['rms_mm']:.4f}", "-"),
         ("max |e| [mm]", f"{m['max_abs_mm']:.4f}", "-"),
     ]
-    follow = [k for k in doc["knots"] if k["mode"] != "approach"]
-    if follow and len(follow) < len(doc["knots"]):
-        f = tracking_metrics([k["truth_z_mm"] for k in follow], [k["surface_z_mm"] for k in follow],
-                             [k["s_mm"] for k in follow])
+    follow = follow_knots(typed.knots)
+    if follow and len(follow) < typed.knot_count:
+        f = knot_metrics(follow)
         rows.append(("without the approach knot", f"{f['n']} / {f['mse_mm2']:.2f} / {f['std_mm']:.2f}",
                      "knots / mm^2 / mm, counted like the paper's 35"))
     lines = [f"{'':30s} {'Contour Teach':>14s}   paper (Adept SCARA)"]
     lines += [f"{a:30s} {b:>14s}   {c}" for a, b, c in rows]
-    lines.append(f"simulated {doc['sim_time_s']:.2f} s in {doc['physics_steps']} physics steps")
-    if doc.get("fault"):
-        lines.append(f"FAULT {doc['fault']['kind']}: {doc['fault']['message']}")
+    lines.append(f"simulated {typed.sim_time_s:.2f} s in {typed.physics_steps} physics steps")
+    if typed.fault:
+        lines.append(f"FAULT {typed.fault['kind']}: {typed.fault['message']}")
     return "\n".join(lines)
 
 
@@ -169,25 +169,26 @@ def run_teach(args: argparse.Namespace) -> int:
             bar.update(session)
     if bar:
         bar.close()
-    doc = session.document()
+    typed = session.path_document()
     if args.fit_tol_mm is not None:
         from sim.arcs import fit_primitives
 
-        follow = [k for k in doc["knots"] if k["mode"] != "approach"]
-        doc["fit"] = {"tol_mm": args.fit_tol_mm,
-                      "primitives": fit_primitives([k["s_mm"] for k in follow],
-                                                   [k["surface_z_mm"] for k in follow], tol_mm=args.fit_tol_mm)}
+        follow = follow_knots(typed.knots)
+        typed.extra["fit"] = {"tol_mm": args.fit_tol_mm,
+                              "primitives": fit_primitives([k.s_mm for k in follow], [k.surface_z_mm for k in follow],
+                                                           tol_mm=args.fit_tol_mm)}
+    doc = typed.to_dict()
     for path, payload in ((args.out, lambda: to_json(doc)), (args.csv, lambda: to_csv(doc))):
         if path is not None:
             path.parent.mkdir(parents=True, exist_ok=True)
             path.write_text(payload())
     if args.plot is not None:
         args.plot.parent.mkdir(parents=True, exist_ok=True)
-        args.plot.write_bytes(plot_png(doc, session.truth_along_path_mm))
+        args.plot.write_bytes(plot_png(typed, session.truth_along_path_mm))
     if not args.quiet:
-        print(summary_table(doc))
-        for prim in (doc.get("fit") or {}).get("primitives", []):
+        print(summary_table(typed))
+        for prim in (typed.extra.get("fit") or {}).get("primitives", []):
             what = (f"arc  R {prim['radius_mm']:7.2f} mm" if prim["kind"] == "arc"
                     else f"line {prim['slope_deg']:7.2f} deg")
             print(f"fit: {what}  s {prim['s_from_mm']:6.2f} .. {prim['s_to_mm']:6.2f} mm  rms {prim['rms_mm']:.3f} mm")
-    return 1 if doc.get("fault") else 0
+    return 1 if typed.fault else 0

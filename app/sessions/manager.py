@@ -11,7 +11,8 @@ from typing import Any, Callable
 
 from app.parts.geometry import line_of, resolve_line, true_contour_mm
 from sim.config import ConfigError, TeachConfig
-from sim.metrics import tracking_metrics
+from sim.metrics import knot_metrics
+from sim.path import Knot, follow_knots
 from sim.teach import TeachFault, TeachSession
 from sim.parts.workpieces import make_builtin
 
@@ -34,6 +35,11 @@ def json_safe(value: Any) -> Any:
     if isinstance(value, (list, tuple)):
         return [json_safe(v) for v in value]
     return value
+
+
+def _knot_dict(knot: Any) -> dict:
+    """A knot as the API shows it (the engines record sim.path.Knot)."""
+    return knot.to_dict() if hasattr(knot, "to_dict") else knot
 
 
 class SessionError(Exception):
@@ -238,10 +244,7 @@ class ManagedSession:
                 self.document = engine.document()
                 self.metrics = json_safe(self.document.get("metrics"))
                 self.knots = list(self.document.get("knots", self.knots))
-                follow = [k for k in self.knots if k.get("mode") != "approach"]
-                self.metrics_follow = json_safe(tracking_metrics(
-                    [k["truth_z_mm"] for k in follow], [k["surface_z_mm"] for k in follow], [k["s_mm"] for k in follow]
-                ))
+                self.metrics_follow = json_safe(knot_metrics(follow_knots([Knot.from_dict(k) for k in self.knots])))
                 self.deviation = json_safe(self.document.get("deviation"))
                 self.progress = 1.0
                 self._finish("done")
@@ -268,7 +271,7 @@ class ManagedSession:
         knots = engine.knots
         old = len(self.knots)
         if len(knots) != old:
-            self.knots = list(knots)
+            self.knots = self.knots + [_knot_dict(k) for k in knots[old:]]
             for knot in self.knots[old:]:
                 self._log("knot", knot=knot)
         self.progress = float(engine.progress)

@@ -14,6 +14,8 @@ from sqlalchemy.engine import Engine
 from sqlalchemy.orm import defer
 from sqlmodel import Field, Session, SQLModel, create_engine, select
 
+from sim.path import PathDocument
+
 DB_FILE = "contour-teach.db"
 # How long a connection waits for another writer's lock before giving up [ms]. Writes here are one
 # small INSERT/UPDATE each (milliseconds), so 10 s only ever runs out if something is badly stuck.
@@ -197,9 +199,9 @@ class Store:
     # --- programs -------------------------------------------------------------------------------
 
     def add(self, name: str, document: dict[str, Any], session_id: str | None = None) -> Program:
-        """Store a validated path document as a new program."""
-        metrics = document.get("metrics") or {}
-        workpiece = document.get("workpiece") or {}
+        """Store a validated path document as a new program (the summary columns from its PathDocument)."""
+        typed = PathDocument.from_dict(document)
+        metrics = typed.metrics or {}
         now = _now()
         program = Program(
             id=uuid.uuid4().hex,
@@ -207,9 +209,9 @@ class Store:
             created_at=now,
             updated_at=now,
             session_id=session_id,
-            workpiece_id=workpiece.get("id") or (document.get("params") or {}).get("workpiece_id"),
+            workpiece_id=typed.workpiece_id,
             document=document,
-            knot_count=len(document["knots"]),
+            knot_count=typed.knot_count,
             mse_mm2=_number(metrics.get("mse_mm2")),
             std_mm=_number(metrics.get("std_mm")),
         )

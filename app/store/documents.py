@@ -7,25 +7,17 @@ import math
 import unicodedata
 from typing import Any
 
-from sim.config import ConfigError, TeachConfig
-from sim.teach import PATH_FORMAT
+from sim.errors import DocumentError  # noqa: F401 (re-exported: the API and the CLI catch it from here)
+from sim.path import POSE_BOUNDS, PathDocument
 
 MAX_DOCUMENT_BYTES = 8 * 1024 * 1024  # a 36-knot run is ~40 kB; 8 MB is thousands of knots
 MAX_KNOTS = 20_000
 MAX_NAME_CHARS = 200
 MAX_DEPTH = 32  # the document is a few levels deep; deeper is an attack on the parser, not a path
-POSE_FIELDS = ("x_mm", "y_mm", "z_mm", "yaw_deg")
-# Generous bounds around the Cobra's reach (600 mm) and stroke: past them a knot is no pose at all,
-# and a 300-digit coordinate would only come back out in a V+ file.
-POSE_RANGES = {"x_mm": (-1000.0, 1000.0), "y_mm": (-1000.0, 1000.0), "z_mm": (-500.0, 1000.0),
-               "yaw_deg": (-1080.0, 1080.0)}
+POSE_RANGES = POSE_BOUNDS  # sim.path.Knot declares them with the fields
 # Bidirectional overrides and isolates: not category Cc, but they make a name display as something
 # else ("gpj.exe" shown as "exe.jpg"), so they go with the control characters.
 _BIDI = {chr(c) for c in (*range(0x202A, 0x202F), *range(0x2066, 0x206A))}
-
-
-class DocumentError(ValueError):
-    """A document or name we refuse; the message names the field and how to fix it (API: 422)."""
 
 
 def clean_name(name: Any, field: str = "name") -> str:
@@ -80,60 +72,16 @@ def _is_number(v: Any) -> bool:
 
 
 def check_document(data: Any) -> dict[str, Any]:
-    """A path document we can store, export and play back, or DocumentError saying what is wrong."""
-    if not isinstance(data, dict):
-        raise DocumentError(f"the body must be a JSON object (a path document {{\"format\": \"{PATH_FORMAT}\", ...}}), "
-                            f"not {type(data).__name__}")
-    fmt = data.get("format")
-    if fmt != PATH_FORMAT:
-        raise DocumentError(f"format: is {fmt!r}; a path document says \"format\": \"{PATH_FORMAT}\" "
-                            "(as written by `contour-teach teach --out` or a JSON download)")
+    """A path document we can store, export and play back (kept as given), or DocumentError saying what is wrong.
+
+    Finite numbers and bounded nesting are checked here (untrusted JSON); the fields by sim.path's types."""
+    PathDocument.from_dict(data, max_knots=MAX_KNOTS)
     _check_finite(data, "document")
-    knots = data.get("knots")
-    if not isinstance(knots, list) or not knots:
-        raise DocumentError("knots: give a non-empty list of knot objects, each with x_mm, y_mm, z_mm and yaw_deg")
-    if len(knots) > MAX_KNOTS:
-        raise DocumentError(f"knots: {len(knots)} knots; at most {MAX_KNOTS} are accepted")
-    for i, knot in enumerate(knots):
-        if not isinstance(knot, dict):
-            raise DocumentError(f"knots[{i}]: must be an object with x_mm, y_mm, z_mm and yaw_deg")
-        for name in POSE_FIELDS:
-            if not _is_number(knot.get(name)):
-                raise DocumentError(f"knots[{i}].{name}: is {knot.get(name)!r}; give a finite number "
-                                    f"({'degrees' if name.endswith('_deg') else 'millimetres'})")
-            lo, hi = POSE_RANGES[name]
-            if not lo <= knot[name] <= hi:
-                raise DocumentError(f"knots[{i}].{name}: {knot[name]!r} is outside {lo:g} to {hi:g} "
-                                    f"({'degrees' if name.endswith('_deg') else 'mm'}), beyond any pose of the arm")
-        joints = knot.get("joints")
-        if joints is not None and (not isinstance(joints, list) or len(joints) != 4
-                                   or not all(_is_number(v) for v in joints)):
-            raise DocumentError(f"knots[{i}].joints: give four numbers [j1_deg, j2_deg, j3_mm, j4_deg] "
-                                "(or leave it out)")
-        for name in ("drive", "t4"):
-            m = knot.get(name)
-            if m is not None and (not isinstance(m, list) or len(m) != 4
-                                  or not all(isinstance(r, list) and len(r) == 4 and all(_is_number(v) for v in r)
-                                             for r in m)):
-                raise DocumentError(f"knots[{i}].{name}: give a 4 x 4 matrix of numbers (or leave it out)")
-    for part in ("params", "workpiece", "metrics"):
-        if part in data and not isinstance(data[part], dict):
-            raise DocumentError(f"{part}: must be an object (or left out)")
-    for part in ("tool", "path", "placement"):
-        if part in (data.get("params") or {}) and not isinstance(data["params"][part], dict):
-            raise DocumentError(f"params.{part}: must be an object (or left out)")
-    if data.get("params") is not None:
-        try:
-            TeachConfig.from_dict(data["params"])  # the engine owns the limits and says them
-        except ConfigError as exc:
-            raise DocumentError(f"params.{exc}") from None
-        except (TypeError, ValueError) as exc:
-            raise DocumentError(f"params: not the teaching parameters of a path document ({exc})") from None
     return data
 
 
 def default_name(doc: dict[str, Any]) -> str:
     """A name for a program nobody named: its part and knot count."""
-    wp = (doc.get("workpiece") or {}).get("id") or (doc.get("params") or {}).get("workpiece_id") or "path"
-    n = len(doc["knots"])
+    typed = PathDocument.from_dict(doc)
+    wp, n = typed.workpiece_id or "path", typed.knot_count
     return clean_name(f"{wp}, {n} knot{'' if n == 1 else 's'}")

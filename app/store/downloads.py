@@ -7,12 +7,11 @@ import unicodedata
 from dataclasses import dataclass
 from typing import Any
 
-from sim.exports.formats import CSV_COLUMNS, to_csv, to_json, to_vplus
+from sim.exports.formats import to_csv, to_json, to_vplus
 
 FORMATS = ("json", "csv", "vplus")
 _EXTENSION = {"json": "json", "csv": "csv", "vplus": "pg"}  # .pg: V+ program files on Adept controllers
 _MEDIA = {"json": "application/json", "csv": "text/csv; charset=utf-8", "vplus": "text/plain; charset=utf-8"}
-_JOINTS = ("j1_deg", "j2_deg", "j3_mm", "j4_deg")
 
 
 @dataclass(frozen=True)
@@ -32,18 +31,6 @@ def safe_filename(name: str, extension: str, fallback: str = "program") -> str:
     return f"{stem}.{extension}"
 
 
-def _csv_ready(doc: dict[str, Any]) -> dict[str, Any]:
-    """Imported knots may carry only the pose: blank cells for the columns they lack (to_csv indexes them)."""
-    keys = [key for _, key in CSV_COLUMNS if key is not None]
-    knots = []
-    for k in doc["knots"]:
-        joints = k.get("joints")
-        if not (isinstance(joints, list) and len(joints) == len(_JOINTS)):
-            joints = [""] * len(_JOINTS)
-        knots.append({**{key: "" for key in keys}, **k, "joints": joints})
-    return {**doc, "knots": knots}
-
-
 def render(doc: dict[str, Any], fmt: str, name: str) -> Download:
     """The document in `fmt` (json | csv | vplus); ValueError names the formats for anything else."""
     if fmt not in FORMATS:
@@ -51,7 +38,7 @@ def render(doc: dict[str, Any], fmt: str, name: str) -> Download:
     if fmt == "json":
         text = to_json(doc)
     elif fmt == "csv":
-        text = to_csv(_csv_ready(doc))
+        text = to_csv(doc)  # blank cells where an imported knot carries only the pose
     else:
         text = to_vplus(doc, program=name)
     return Download(text, _MEDIA[fmt], safe_filename(name, _EXTENSION[fmt]))

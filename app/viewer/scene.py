@@ -31,6 +31,7 @@ import trimesh
 import viser
 
 from app.parts.geometry import line_of, ray_mesh_hit_mm, true_contour_mm
+from sim.path import Knot
 from sim.robot import GROUP_TABLE, TCP_SITE, build_scene, home_data
 
 log = logging.getLogger(__name__)
@@ -169,8 +170,9 @@ def model_signature(model: mujoco.MjModel) -> tuple:
 
 def knot_points_mm(knots: list[dict]) -> tuple[np.ndarray, np.ndarray]:
     """(TCP points, traced surface points), each (n, 3) [mm]: the taught path and z_i = TCP z - SR."""
-    tcp = np.array([[k["x_mm"], k["y_mm"], k["z_mm"]] for k in knots], dtype=np.float64).reshape(-1, 3)
-    traced = np.array([[k["x_mm"], k["y_mm"], k["surface_z_mm"]] for k in knots], dtype=np.float64).reshape(-1, 3)
+    typed = [Knot.from_dict(k) for k in knots]  # the session's knots, as the API shows them
+    tcp = np.array([[k.x_mm, k.y_mm, k.z_mm] for k in typed], dtype=np.float64).reshape(-1, 3)
+    traced = np.array([[k.x_mm, k.y_mm, k.surface_z_mm] for k in typed], dtype=np.float64).reshape(-1, 3)
     return tcp, traced
 
 

@@ -8,12 +8,7 @@ import json
 import math
 from typing import Any
 
-CSV_COLUMNS = [
-    ("i", "i"), ("s_mm", "s_mm"), ("x_mm", "x_mm"), ("y_mm", "y_mm"), ("z_mm", "z_mm"), ("yaw_deg", "yaw_deg"),
-    ("j1_deg", None), ("j2_deg", None), ("j3_mm", None), ("j4_deg", None),
-    ("s1", "s1"), ("s2", "s2"), ("mode", "mode"), ("slope_deg", "slope_deg"),
-    ("surface_z_mm", "surface_z_mm"), ("truth_z_mm", "truth_z_mm"), ("error_mm", "error_mm"),
-]
+from sim.path import CSV_COLUMNS, JOINT_NAMES, Knot, PathDocument
 
 
 def to_json(doc: dict[str, Any]) -> str:
@@ -33,18 +28,25 @@ def _safe_cell(v: Any) -> Any:
     return text
 
 
-def to_csv(doc: dict[str, Any]) -> str:
-    """One header line whose names carry their units, then one row per knot."""
+def _csv_value(knot: Knot, column: str) -> Any:
+    """The knot's value for a CSV column; blank where the knot lacks it (an imported knot may carry only the pose)."""
+    if column in JOINT_NAMES:
+        return "" if knot.joints is None else knot.joints[JOINT_NAMES.index(column)]
+    v = getattr(knot, column)
+    return "" if v is None else v
+
+
+def to_csv(doc: dict[str, Any] | PathDocument) -> str:
+    """One header line whose names carry their units (Knot's csv fields), then one row per knot."""
+    knots = doc.knots if isinstance(doc, PathDocument) else [Knot.from_dict(k, f"knots[{i}]")
+                                                              for i, k in enumerate(doc["knots"])]
     out = io.StringIO()
     w = csv.writer(out, lineterminator="\n")
-    w.writerow([name for name, _ in CSV_COLUMNS])
-    for k in doc["knots"]:
+    w.writerow(CSV_COLUMNS)
+    for k in knots:
         row = []
-        for name, key in CSV_COLUMNS:
-            if key is None:
-                v = k["joints"][["j1_deg", "j2_deg", "j3_mm", "j4_deg"].index(name)]
-            else:
-                v = k[key]
+        for column in CSV_COLUMNS:
+            v = _csv_value(k, column)
             if isinstance(v, float):
                 v = round(v, 4) + 0.0  # + 0.0 turns -0.0 into 0.0
             row.append(_safe_cell(v))
