@@ -76,6 +76,14 @@ class Knot:
     surface_z_mm: float | None = _field("z_i, the traced height: TCP z minus the sensing range SR", "mm", csv=True)
     truth_z_mm: float | None = _field("w_i, the true surface height under the TCP (for judging only)", "mm", csv=True)
     error_mm: float | None = _field("eps_i = w_i - z_i (Eq. 14)", "mm", csv=True)
+    measured: bool | None = _field("sensor 1's switching height at this station is bracketed within "
+                                   "path.search_tol_mm by the readings taken there (S1 on at the knot, off at "
+                                   "most that much higher)")
+    bound_min_mm: float | None = _field("what the station's readings establish about the surface height under "
+                                        "sensor 1 from below: z - SR of the highest height read on (null: none)", "mm")
+    bound_max_mm: float | None = _field("and from above: z - SR of the lowest height read off above it (null: none)",
+                                        "mm")
+    bearing_deg: float | None = _field("where sensor 2 pointed about sensor 1, relative to travel (J4 turns it)", "deg")
     t_s: float | None = _field("simulated time when the knot was recorded", "s")
     deviation_mm: float | None = _field("playback: distance of the actual TCP from the taught knot", "mm",
                                         omit_none=True)
