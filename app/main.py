@@ -11,7 +11,7 @@ from typing import Any
 from fastapi import FastAPI
 from fastapi.staticfiles import StaticFiles
 
-from app.api import errors, health, programs, sessions, workpieces
+from app.api import errors, health, meta, programs, sessions, workpieces
 from app.api import viewer as viewer_api
 from app.sessions.manager import SessionManager
 from app.settings import Settings
@@ -82,7 +82,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     )
 
     errors.install(app)
-    for router in (health.router, sessions.router, workpieces.router):
+    for router in (health.router, meta.router, sessions.router, workpieces.router):
         app.include_router(router, prefix="/api")
     app.include_router(programs.router, prefix="/api")
     app.include_router(viewer_api.router, prefix="/api")

@@ -56,11 +56,44 @@ COBRA_S600 = RobotConfig()
 
 # --- the smart tool ------------------------------------------------------------------------------
 
-SDD_RANGE_MM = (1.0, 5.0)
-DX_RANGE_MM = (5.0, 40.0)
-SR_RANGE_MM = (5.0, 30.0)
-SEARCH_TOL_RANGE_MM = (0.005, 1.0)
-CHORD_TOL_RANGE_MM = (0.02, 5.0)
+@dataclass(frozen=True)
+class Range:
+    """The closed interval a parameter must lie in, its unit, and what the parameter means."""
+
+    lo: float
+    hi: float
+    unit: str
+    meaning: str
+
+    @property
+    def bounds(self) -> tuple[float, float]:
+        return (self.lo, self.hi)
+
+
+# Every parameter range the engine checks, by the field name its ConfigError uses (the one list the
+# API's /api/meta and the page read; add a parameter's range here and validate it with _check_range).
+RANGES: dict[str, Range] = {
+    "tool.sdd_mm": Range(1.0, 5.0, "mm", "sensing distance difference: sensor 1's range minus sensor 2's"),
+    "tool.dx_mm": Range(5.0, 40.0, "mm", "spacing of the two sensors along the direction of travel"),
+    "tool.sr_mm": Range(5.0, 30.0, "mm", "sensing range of sensor 1 (sensor 2 switches at sr_mm - sdd_mm)"),
+    "path.yaw_deg": Range(-360.0, 360.0, "deg", "direction of travel in the table's X-Y plane"),
+    "path.length_mm": Range(1.0, 500.0, "mm", "length of the contour to teach"),
+    "path.margin_mm": Range(0.0, 10.0, "mm", "skipped at both ends of the line"),
+    "path.step_mm": Range(0.2, 10.0, "mm", "forward step per move (empty = SDD)"),
+    "path.approach_height_mm": Range(5.0, 220.0, "mm", "TCP height above the table where the approach starts"),
+    "path.max_steps": Range(1, 5000, "moves", "moves before the session gives up"),
+    "path.min_clearance_mm": Range(0.0, 10.0, "mm", "closest the sensor faces may come to the part"),
+    "path.search_tol_mm": Range(0.005, 1.0, "mm", "bracket a vertical search narrows sensor 1's switching height to"),
+    "path.chord_tol_mm": Range(0.02, 5.0, "mm", "how far adaptive_search lets the polyline through the knots leave the contour"),
+    "placement.x_mm": Range(-600.0, 600.0, "mm", "part centre x on the table"),
+    "placement.y_mm": Range(-600.0, 600.0, "mm", "part centre y on the table"),
+    "placement.yaw_deg": Range(-360.0, 360.0, "deg", "part rotation about the table's Z axis"),
+    # A part's centre must lie this far from the robot axis so the whole part can be in reach.
+    "placement.radius_mm": Range(250.0, 550.0, "mm", "distance of the part's centre from the robot axis"),
+}
+SDD_RANGE_MM = RANGES["tool.sdd_mm"].bounds
+DX_RANGE_MM = RANGES["tool.dx_mm"].bounds
+SR_RANGE_MM = RANGES["tool.sr_mm"].bounds
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -70,12 +103,15 @@ class SensorPreset:
     name: str
     hysteresis_frac: float  # switches off only beyond switch distance * (1 + hysteresis)
     repeat_sigma_frac: float  # 1-sigma jitter of the switching point at each read
+    summary: str = ""  # one line for help texts and the page
 
 
 SENSOR_PRESETS: dict[str, SensorPreset] = {
-    "ideal": SensorPreset(name="ideal", hysteresis_frac=0.0, repeat_sigma_frac=0.0),
+    "ideal": SensorPreset(name="ideal", hysteresis_frac=0.0, repeat_sigma_frac=0.0,
+                          summary="switches exactly at its sensing distance, every time"),
     # Typical inductive switch (GUIDE §3): 10 % hysteresis, repeat accuracy ~2 % (taken as 2 sigma).
-    "inductive": SensorPreset(name="inductive", hysteresis_frac=0.10, repeat_sigma_frac=0.01),
+    "inductive": SensorPreset(name="inductive", hysteresis_frac=0.10, repeat_sigma_frac=0.01,
+                              summary="a typical inductive switch: 10 % hysteresis, 1 % repeat jitter (1 sigma)"),
 }
 
 
@@ -93,9 +129,9 @@ class ToolConfig:
     sensor_radius_mm: float = 6.0  # an M12 proximity switch
 
     def validate(self) -> "ToolConfig":
-        _check_range("tool.sdd_mm", self.sdd_mm, SDD_RANGE_MM)
-        _check_range("tool.dx_mm", self.dx_mm, DX_RANGE_MM)
-        _check_range("tool.sr_mm", self.sr_mm, SR_RANGE_MM)
+        _check_range("tool.sdd_mm", self.sdd_mm)
+        _check_range("tool.dx_mm", self.dx_mm)
+        _check_range("tool.sr_mm", self.sr_mm)
         if self.sr_mm - self.sdd_mm < 2.0:
             raise ConfigError("tool.sdd_mm", f"sensor 2 would switch at {self.sr_mm - self.sdd_mm:.2f} mm; "
                               "keep sr_mm - sdd_mm >= 2 mm")
@@ -134,20 +170,20 @@ class PathConfig:
             if len(self.start_mm) != 2 or not all(math.isfinite(v) for v in self.start_mm):
                 raise ConfigError("path.start_mm", "give two finite numbers [x, y] in mm")
         if self.yaw_deg is not None:
-            _check_range("path.yaw_deg", self.yaw_deg, (-360.0, 360.0))
-        _check_range("path.length_mm", self.length_mm, (1.0, 500.0))
-        _check_range("path.margin_mm", self.margin_mm, (0.0, 10.0))
+            _check_range("path.yaw_deg", self.yaw_deg)
+        _check_range("path.length_mm", self.length_mm)
+        _check_range("path.margin_mm", self.margin_mm)
         if 2 * self.margin_mm >= self.length_mm:
             raise ConfigError("path.margin_mm", "the margins at both ends leave nothing to teach; "
                               f"keep margin_mm < length_mm / 2 = {self.length_mm / 2:.1f}")
         if self.step_mm is not None:
-            _check_range("path.step_mm", self.step_mm, (0.2, 10.0))
+            _check_range("path.step_mm", self.step_mm)
         if self.approach_height_mm is not None:
-            _check_range("path.approach_height_mm", self.approach_height_mm, (5.0, 220.0))
-        _check_range("path.max_steps", self.max_steps, (1, 5000))
-        _check_range("path.min_clearance_mm", self.min_clearance_mm, (0.0, 10.0))
-        _check_range("path.search_tol_mm", self.search_tol_mm, SEARCH_TOL_RANGE_MM)
-        _check_range("path.chord_tol_mm", self.chord_tol_mm, CHORD_TOL_RANGE_MM)
+            _check_range("path.approach_height_mm", self.approach_height_mm)
+        _check_range("path.max_steps", self.max_steps)
+        _check_range("path.min_clearance_mm", self.min_clearance_mm)
+        _check_range("path.search_tol_mm", self.search_tol_mm)
+        _check_range("path.chord_tol_mm", self.chord_tol_mm)
         return self
 
 
@@ -163,8 +199,7 @@ class PhysicsConfig:
     settle_timeout_s: float = 0.5
 
 
-# A part's centre must lie this far from the robot axis [mm] so the whole part can be in reach.
-PLACEMENT_RADIUS_MM = (250.0, 550.0)
+PLACEMENT_RADIUS_MM = RANGES["placement.radius_mm"].bounds
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -176,9 +211,9 @@ class Placement:
     yaw_deg: float = 0.0
 
     def validate(self) -> "Placement":
-        _check_range("placement.x_mm", self.x_mm, (-600.0, 600.0))
-        _check_range("placement.y_mm", self.y_mm, (-600.0, 600.0))
-        _check_range("placement.yaw_deg", self.yaw_deg, (-360.0, 360.0))
+        _check_range("placement.x_mm", self.x_mm)
+        _check_range("placement.y_mm", self.y_mm)
+        _check_range("placement.yaw_deg", self.yaw_deg)
         r = math.hypot(self.x_mm, self.y_mm)
         lo, hi = PLACEMENT_RADIUS_MM
         if not lo <= r <= hi:
@@ -250,11 +285,11 @@ def _sub(kind: type, data: dict[str, Any], prefix: str):
     return kind(**{k: v for k, v in data.items() if v is not None})
 
 
-def _check_range(name: str, value: Any, bounds: tuple[float, float]) -> None:
-    lo, hi = bounds
+def _check_range(name: str, value: Any) -> None:
+    lo, hi = RANGES[name].bounds
     try:
         v = float(value)
     except (TypeError, ValueError):
-        raise ConfigError(name, f"{value!r} is not a number; allowed range {lo:g} to {hi:g}") from None
+        raise ConfigError(name, f"{value!r} is not a number; allowed range {lo:g} to {hi:g} {RANGES[name].unit}") from None
     if not math.isfinite(v) or not lo <= v <= hi:
-        raise ConfigError(name, f"{value!r} is out of range; allowed range {lo:g} to {hi:g}")
+        raise ConfigError(name, f"{value!r} is out of range; allowed range {lo:g} to {hi:g} {RANGES[name].unit}")

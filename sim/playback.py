@@ -21,7 +21,11 @@ from sim.robot import build_scene, home_data, qpos_from_joints
 from sim.parts.workpieces import Workpiece, make_builtin
 from sim.errors import PlaybackError  # noqa: F401 (re-exported: raised here, imported from here)
 
-PLAYBACK_MODES = ("joint", "linear")
+# How playback moves between knots, with one line each (the API, the CLI and the page list these).
+PLAYBACK_MODES: dict[str, str] = {
+    "joint": "cubic joint-space segments between the knots (V+ MOVE)",
+    "linear": "straight lines between the knots (V+ MOVES)",
+}
 APPRO_MM = 50.0
 
 
@@ -85,7 +89,7 @@ class PlaybackSession:
                  speed_pct: float = 100.0, on_frame: Callable[["PlaybackSession"], None] | None = None,
                  physics: PhysicsConfig = PhysicsConfig()):
         if mode not in PLAYBACK_MODES:
-            raise PlaybackError(f"mode must be one of {PLAYBACK_MODES}, not {mode!r}")
+            raise PlaybackError(f"mode must be one of {tuple(PLAYBACK_MODES)}, not {mode!r}")
         if not 1.0 <= float(speed_pct) <= 100.0:
             raise PlaybackError(f"speed_pct {speed_pct!r} out of range; allowed 1 to 100")
         self.taught = list(doc.get("knots") or [])

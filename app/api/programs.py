@@ -15,7 +15,8 @@ from app.sessions.manager import InvalidTransition, json_safe
 from app.sessions.playback_runs import start_playback
 from app.store.database import Program
 from app.store.documents import MAX_DOCUMENT_BYTES, DocumentError, check_document, clean_name, default_name, parse_document
-from app.store.downloads import FORMATS, content_disposition, render
+from app.store.downloads import EXPORT_FORMATS, content_disposition, render
+from sim.playback import PLAYBACK_MODES
 
 router = APIRouter(prefix="/programs", tags=["programs"])
 
@@ -41,7 +42,8 @@ class PlaybackIn(BaseModel):
 
     model_config = _STRICT
     speed: float = Field(1.0, ge=0, le=1000, description="real-time factor of the view; 0 = as fast as possible")
-    mode: Literal["joint", "linear"] = Field("joint", description="joint: cubic joint segments (MOVE); linear: straight lines (MOVES)")
+    mode: Literal[tuple(PLAYBACK_MODES)] = Field(
+        "joint", description="; ".join(f"{name}: {summary}" for name, summary in PLAYBACK_MODES.items()))
     speed_pct: float = Field(100.0, ge=1, le=100, description="the arm's programmed speed, like V+ SPEED [% of the joint maxima]")
 
 
@@ -123,7 +125,8 @@ def delete(program_id: str, store: StoreDep) -> Response:
 
 @router.get("/{program_id}/export")
 def export(program_id: str, store: StoreDep,
-           format: Annotated[Literal["json", "csv", "vplus"], Query(description=" | ".join(FORMATS))] = "json") -> Response:
+           format: Annotated[Literal[tuple(EXPORT_FORMATS)], Query(description="; ".join(
+               f"{f.name}: {f.summary}" for f in EXPORT_FORMATS.values()))] = "json") -> Response:
     """The program as a download: the path document, one CSV row per knot, or a V+ program."""
     program = store.get(program_id)
     download = render(program.document, format, program.name)

@@ -14,6 +14,8 @@ from app.api.deps import ManagerDep as Manager
 from app.api.deps import SessionDep as Session
 from app.api.deps import ViewerDep
 from app.sessions.manager import TERMINAL_STATES
+from sim.algorithms import ALGORITHMS, algorithm_summaries
+from sim.config import SENSOR_PRESETS
 
 router = APIRouter(prefix="/sessions", tags=["sessions"])
 
@@ -27,7 +29,8 @@ class ToolIn(BaseModel):
     sdd_mm: float | None = Field(None, gt=0, le=50, description="sensing distance difference [mm]")
     dx_mm: float | None = Field(None, gt=0, le=200, description="sensor spacing along travel [mm]")
     sr_mm: float | None = Field(None, gt=0, le=200, description="sensing range of sensor 1 [mm]")
-    preset: Literal["ideal", "inductive"] | None = Field(None, description="sensor model")
+    preset: Literal[tuple(SENSOR_PRESETS)] | None = Field(None, description="sensor model: " + "; ".join(
+        f"{p.name}: {p.summary}" for p in SENSOR_PRESETS.values()))
 
 
 class PathIn(BaseModel):
@@ -61,8 +64,8 @@ class SessionIn(BaseModel):
     placement: PlacementIn | None = None
     tool: ToolIn | None = None
     path: PathIn | None = None
-    algorithm: Literal["dual_sensor", "edge_search"] | None = Field(
-        None, description="dual_sensor: the paper's Table 1; edge_search: searches sensor 1's switching height at each station")
+    algorithm: Literal[tuple(ALGORITHMS)] | None = Field(
+        None, description="; ".join(f"{name}: {summary}" for name, summary in algorithm_summaries().items()))
     speed: float = Field(1.0, ge=0, le=1000, description="real-time factor; 0 = as fast as possible")
     seed: int | None = Field(None, ge=0, le=2**32 - 1)
 

@@ -22,21 +22,29 @@ from app.sessions.manager import LIVE_STATES
 from app.store.database import Program
 from app.store.documents import clean_name
 from app.store.downloads import content_disposition, safe_filename
-from sim.config import ConfigError, Placement
+from sim.config import RANGES, ConfigError, Placement
 from sim.errors import MeshFormatUnsupported
 from sim.parts.mesh_formats import FILE_TYPES
 from sim.parts.mesh_loading import load_user_mesh
-from sim.parts.orientation import UP_AXIS_CHOICES, check_up_axis
+from sim.parts.orientation import DEFAULT_UP_AXIS, UP_AXIS_CHOICES, check_up_axis
 from sim.parts.reach import fitting_centre, reach_problem
-from sim.parts.units import UNITS_TO_MM, check_units
+from sim.parts.units import DEFAULT_UNITS, UNITS_TO_MM, check_units
 
 router = APIRouter(prefix="/workpieces", tags=["workpieces"])
 
 # Room for the form fields and multipart boundaries on top of the file itself [bytes].
 _FORM_OVERHEAD_BYTES = 64 * 1024
 _FIELDS = ("file", "name", "units", "up_axis", "x_mm", "y_mm", "yaw_deg", "file_type")
-# Placement bounds of the form fields (the engine's Placement adds the 250-550 mm radius rule).
-_PLACEMENT_RANGES = {"x_mm": (-600.0, 600.0, 400.0), "y_mm": (-600.0, 600.0, 0.0), "yaw_deg": (-360.0, 360.0, 0.0)}
+# The placement form fields: the engine's ranges and defaults (Placement adds the centre's radius rule).
+_PLACEMENT_FIELDS = ("x_mm", "y_mm", "yaw_deg")
+_PLACEMENT_DEFAULT = Placement()
+
+
+def _placement_schema(field: str) -> dict[str, Any]:
+    r = RANGES[f"placement.{field}"]
+    return {"type": "number", "minimum": r.lo, "maximum": r.hi, "default": getattr(_PLACEMENT_DEFAULT, field),
+            "description": f"{r.meaning} [{r.unit}]"}
+
 
 _UPLOAD_BODY = {
     "requestBody": {
@@ -49,16 +57,14 @@ _UPLOAD_BODY = {
                     "properties": {
                         "file": {"type": "string", "format": "binary", "description": "STL, OBJ, PLY or GLB"},
                         "name": {"type": "string", "description": "1 to 200 characters; empty = the file's name"},
-                        "units": {"type": "string", "enum": list(UNITS_TO_MM), "default": "mm",
+                        "units": {"type": "string", "enum": list(UNITS_TO_MM), "default": DEFAULT_UNITS,
                                   "description": "what the file's numbers are in (STL carries no units)"},
-                        "up_axis": {"type": "string", "enum": list(UP_AXIS_CHOICES), "default": "z",
+                        "up_axis": {"type": "string", "enum": list(UP_AXIS_CHOICES), "default": DEFAULT_UP_AXIS,
                                     "description": "the file's axis that points up (y for Y-up exports); "
                                                    "auto lays the part on its largest flat side"},
                         "file_type": {"type": "string", "enum": list(FILE_TYPES),
                                       "description": "empty = from the uploaded file name's extension"},
-                        "x_mm": {"type": "number", "default": 400, "description": "part centre x on the table [mm]"},
-                        "y_mm": {"type": "number", "default": 0, "description": "part centre y on the table [mm]"},
-                        "yaw_deg": {"type": "number", "default": 0, "description": "part rotation about Z [deg]"},
+                        **{f: _placement_schema(f) for f in _PLACEMENT_FIELDS},
                     },
                 }
             }
@@ -127,10 +133,10 @@ async def _limited(request: Request, limit: int) -> AsyncGenerator[bytes, None]:
 
 
 def _number(form: dict[str, Any], field: str) -> float:
-    lo, hi, default = _PLACEMENT_RANGES[field]
+    lo, hi = RANGES[f"placement.{field}"].bounds
     raw = form.get(field)
     if raw is None or (isinstance(raw, str) and not raw.strip()):
-        return default
+        return getattr(_PLACEMENT_DEFAULT, field)
     try:
         value = float(raw)
     except (TypeError, ValueError):
@@ -202,12 +208,12 @@ async def upload(request: Request, settings: SettingsDep, library: LibraryDep, c
         if not isinstance(upload_file, UploadFile):
             raise RequestInvalid("file: missing; send the mesh as a file in the form field 'file'")
         file_type = _file_type(form, upload_file)
-        units = str(form.get("units") or "mm").strip()
-        up_axis = str(form.get("up_axis") or "z").strip()
+        units = str(form.get("units") or DEFAULT_UNITS).strip()
+        up_axis = str(form.get("up_axis") or DEFAULT_UP_AXIS).strip()
         check_units(units)
         check_up_axis(up_axis)
         name = _name(form, upload_file)
-        x, y, yaw = (_number(form, f) for f in ("x_mm", "y_mm", "yaw_deg"))
+        x, y, yaw = (_number(form, f) for f in _PLACEMENT_FIELDS)
         try:
             placement = Placement(x_mm=x, y_mm=y, yaw_deg=yaw).validate()
         except ConfigError as exc:  # the form's fields are x_mm and y_mm, not the engine's "placement"
@@ -272,9 +278,12 @@ class PlaceIn(BaseModel):
     units: Literal[tuple(UNITS_TO_MM)] | None = Field(None, description="what the file's numbers are in")
     up_axis: Literal[UP_AXIS_CHOICES] | None = Field(None, description="the file's axis that points up; auto = "
                                                                         "its largest flat side down")
-    x_mm: float | None = Field(None, ge=-600.0, le=600.0, description="part centre x on the table [mm]")
-    y_mm: float | None = Field(None, ge=-600.0, le=600.0, description="part centre y on the table [mm]")
-    yaw_deg: float | None = Field(None, ge=-360.0, le=360.0, description="part rotation about Z [deg]")
+    x_mm: float | None = Field(None, ge=RANGES["placement.x_mm"].lo, le=RANGES["placement.x_mm"].hi,
+                               description="part centre x on the table [mm]")
+    y_mm: float | None = Field(None, ge=RANGES["placement.y_mm"].lo, le=RANGES["placement.y_mm"].hi,
+                               description="part centre y on the table [mm]")
+    yaw_deg: float | None = Field(None, ge=RANGES["placement.yaw_deg"].lo, le=RANGES["placement.yaw_deg"].hi,
+                                  description="part rotation about Z [deg]")
 
 
 @router.patch("/{workpiece_id}")

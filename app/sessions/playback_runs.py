@@ -116,7 +116,7 @@ def start_playback(manager: Any, program_id: str, doc: dict[str, Any], mode: str
                    speed_pct: float) -> Any:
     """Register and start a `playback` session of the manager; returns the ManagedSession."""
     if mode not in PLAYBACK_MODES:
-        raise PlaybackRefused(f"mode must be one of {PLAYBACK_MODES}, not {mode!r}")
+        raise PlaybackRefused(f"mode must be one of {tuple(PLAYBACK_MODES)}, not {mode!r}")
     if not doc.get("knots"):
         raise PlaybackRefused("the program has no knots to play back")
     played_doc, config, workpiece = playback_document(doc, manager.lookup_workpiece)

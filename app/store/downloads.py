@@ -4,16 +4,39 @@ from __future__ import annotations
 
 import re
 import unicodedata
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
 from sim.exports.formats import to_csv, to_json
 from sim.exports.vplus.writer import FILE_EXTENSION as VPLUS_EXTENSION, to_vplus
 
-FORMATS = ("json", "csv", "vplus")
-_EXTENSION = {"json": "json", "csv": "csv", "vplus": VPLUS_EXTENSION}  # .v2: V+ program files on Adept controllers
-_MEDIA = {"json": "application/json", "csv": "text/csv; charset=utf-8", "vplus": "text/plain; charset=utf-8"}
+@dataclass(frozen=True)
+class ExportFormat:
+    """One download format: its name in ?format=, a one-line summary, file extension, media type and writer."""
 
+    name: str
+    summary: str
+    extension: str
+    media_type: str
+    write: Callable[[dict[str, Any], str], str]  # (path document, program name) -> file text
+
+
+# The one list of download formats (GET /api/programs/{id}/export, /api/meta and the page read it):
+# add a format by appending an ExportFormat here.
+EXPORT_FORMATS: dict[str, ExportFormat] = {
+    f.name: f
+    for f in (
+        ExportFormat("json", "the path document (import it again, or give it to contour-teach export)", "json",
+                     "application/json", lambda doc, name: to_json(doc)),
+        # blank cells where an imported knot carries only the pose
+        ExportFormat("csv", "one row per knot: pose, joints, s, heights and error", "csv",
+                     "text/csv; charset=utf-8", lambda doc, name: to_csv(doc)),
+        # .v2: V+ program files on Adept controllers
+        ExportFormat("vplus", "a V+ program for the Adept controller", VPLUS_EXTENSION,
+                     "text/plain; charset=utf-8", lambda doc, name: to_vplus(doc, program=name)),
+    )
+}
 
 @dataclass(frozen=True)
 class Download:
@@ -33,16 +56,11 @@ def safe_filename(name: str, extension: str, fallback: str = "program") -> str:
 
 
 def render(doc: dict[str, Any], fmt: str, name: str) -> Download:
-    """The document in `fmt` (json | csv | vplus); ValueError names the formats for anything else."""
-    if fmt not in FORMATS:
-        raise ValueError(f"format {fmt!r} is not one of {', '.join(FORMATS)}")
-    if fmt == "json":
-        text = to_json(doc)
-    elif fmt == "csv":
-        text = to_csv(doc)  # blank cells where an imported knot carries only the pose
-    else:
-        text = to_vplus(doc, program=name)
-    return Download(text, _MEDIA[fmt], safe_filename(name, _EXTENSION[fmt]))
+    """The document in `fmt` (a key of EXPORT_FORMATS); ValueError names the formats for anything else."""
+    if fmt not in EXPORT_FORMATS:
+        raise ValueError(f"format {fmt!r} is not one of {', '.join(EXPORT_FORMATS)}")
+    export = EXPORT_FORMATS[fmt]
+    return Download(export.write(doc, name), export.media_type, safe_filename(name, export.extension))
 
 
 def content_disposition(filename: str) -> str:

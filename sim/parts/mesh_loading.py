@@ -12,8 +12,8 @@ import trimesh
 from sim.config import COBRA_S600
 from sim.errors import MeshError, MeshInvalid, MeshTooLarge, MeshUnitsImplausible
 from sim.parts.mesh_formats import check_file_type, sniff, too_many_faces
-from sim.parts.orientation import auto_up_axis, check_up_axis, turned
-from sim.parts.units import UNIT_NAMES, UNITS_TO_MM, UnitSuggestion, check_units, suggest_units
+from sim.parts.orientation import DEFAULT_UP_AXIS, auto_up_axis, check_up_axis, turned
+from sim.parts.units import DEFAULT_UNITS, UNIT_NAMES, UNITS_TO_MM, UnitSuggestion, check_units, suggest_units
 
 # Size window of a part that makes sense on a Cobra s600 table (mm): no side longer than the arm reaches.
 MIN_EXTENT_MM = 5.0
@@ -107,8 +107,8 @@ def load_user_mesh(
     data: bytes,
     file_type: str,
     *,
-    units: str = "mm",
-    up_axis: str = "z",
+    units: str = DEFAULT_UNITS,
+    up_axis: str = DEFAULT_UP_AXIS,
     max_faces: int = 500_000,
     max_bytes: int | None = None,
     min_extent_mm: float = MIN_EXTENT_MM,

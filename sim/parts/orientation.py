@@ -10,6 +10,7 @@ from sim.errors import MeshInvalid
 # The file's axis that becomes the table's +Z; "auto" lays the part on its largest flat footprint.
 UP_AXES = ("z", "y", "x", "-z", "-y", "-x")
 UP_AXIS_CHOICES = (*UP_AXES, "auto")
+DEFAULT_UP_AXIS = "z"  # CAD tools' usual export; a file is read so unless told otherwise
 
 # table = R @ file. Y-up is turned about X (the file's X stays the table's X, as in a CAD front
 # view), X-up about Y; a minus turns the part over.

@@ -9,6 +9,7 @@ from sim.errors import MeshInvalid
 # Millimetres per file unit. The order is the order alternatives are offered in: a size that fits
 # several units gets the most common reading first (a "5" part is far likelier 5 in than 5 cm).
 UNITS_TO_MM: dict[str, float] = {"mm": 1.0, "in": 25.4, "m": 1000.0, "cm": 10.0, "ft": 304.8}
+DEFAULT_UNITS = "mm"  # what a file is read in unless told otherwise
 UNIT_NAMES: dict[str, str] = {"mm": "millimetres", "in": "inches", "m": "metres", "cm": "centimetres", "ft": "feet"}
 
 # A part whose largest extent lands outside this window [mm] is an unlikely workpiece for a bench
