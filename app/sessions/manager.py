@@ -11,7 +11,8 @@ from typing import Any, Callable
 
 from app.parts.geometry import line_of, resolve_line, true_contour_mm
 from sim.config import ConfigError, TeachConfig
-from sim.metrics import tracking_metrics
+from sim.metrics import knot_metrics
+from sim.path import Knot, follow_knots
 from sim.teach import TeachFault, TeachSession
 from sim.parts.workpieces import make_builtin
 
@@ -36,10 +37,13 @@ def json_safe(value: Any) -> Any:
     return value
 
 
-class SessionError(Exception):
-    """A request the manager refuses; `status` is the HTTP status the API maps it to."""
+def _knot_dict(knot: Any) -> dict:
+    """A knot as the API shows it (the engines record sim.path.Knot)."""
+    return knot.to_dict() if hasattr(knot, "to_dict") else knot
 
-    status = 400
+
+class SessionError(Exception):
+    """A request the manager refuses; `message` says why (app/api/errors.py picks the HTTP status)."""
 
     def __init__(self, message: str):
         super().__init__(message)
@@ -47,15 +51,15 @@ class SessionError(Exception):
 
 
 class SessionNotFound(SessionError):
-    status = 404
+    """No session with that id (never created, deleted, or forgotten as an old finished one)."""
 
 
 class InvalidTransition(SessionError):
-    status = 409
+    """The session's state does not allow what was asked (start a running one, save an unfinished one)."""
 
 
 class CapReached(SessionError):
-    status = 429
+    """All worker slots are held by live sessions."""
 
 
 class ManagedSession:
@@ -238,10 +242,7 @@ class ManagedSession:
                 self.document = engine.document()
                 self.metrics = json_safe(self.document.get("metrics"))
                 self.knots = list(self.document.get("knots", self.knots))
-                follow = [k for k in self.knots if k.get("mode") != "approach"]
-                self.metrics_follow = json_safe(tracking_metrics(
-                    [k["truth_z_mm"] for k in follow], [k["surface_z_mm"] for k in follow], [k["s_mm"] for k in follow]
-                ))
+                self.metrics_follow = json_safe(knot_metrics(follow_knots([Knot.from_dict(k) for k in self.knots])))
                 self.deviation = json_safe(self.document.get("deviation"))
                 self.progress = 1.0
                 self._finish("done")
@@ -268,7 +269,7 @@ class ManagedSession:
         knots = engine.knots
         old = len(self.knots)
         if len(knots) != old:
-            self.knots = list(knots)
+            self.knots = self.knots + [_knot_dict(k) for k in knots[old:]]
             for knot in self.knots[old:]:
                 self._log("knot", knot=knot)
         self.progress = float(engine.progress)

@@ -15,6 +15,7 @@ from sqlalchemy.orm import defer
 from sqlmodel import Field, Session, SQLModel, create_engine, select
 
 from app.store.studies import StudyRecords, create_study_tables
+from sim.path import PathDocument
 
 DB_FILE = "contour-teach.db"
 # How long a connection waits for another writer's lock before giving up [ms]. Writes here are one
@@ -25,7 +26,7 @@ _MIGRATION_LOCK_KEY = 0x436F6E74  # "Cont"
 
 
 class ProgramNotFound(LookupError):
-    """No program with that id (the API maps it to 404)."""
+    """No program with that id."""
 
 
 class Program(SQLModel, table=True):
@@ -214,9 +215,9 @@ class Store:
     # --- programs -------------------------------------------------------------------------------
 
     def add(self, name: str, document: dict[str, Any], session_id: str | None = None) -> Program:
-        """Store a validated path document as a new program."""
-        metrics = document.get("metrics") or {}
-        workpiece = document.get("workpiece") or {}
+        """Store a validated path document as a new program (the summary columns from its PathDocument)."""
+        typed = PathDocument.from_dict(document)
+        metrics = typed.metrics or {}
         now = _now()
         program = Program(
             id=uuid.uuid4().hex,
@@ -224,9 +225,9 @@ class Store:
             created_at=now,
             updated_at=now,
             session_id=session_id,
-            workpiece_id=workpiece.get("id") or (document.get("params") or {}).get("workpiece_id"),
+            workpiece_id=typed.workpiece_id,
             document=document,
-            knot_count=len(document["knots"]),
+            knot_count=typed.knot_count,
             mse_mm2=_number(metrics.get("mse_mm2")),
             std_mm=_number(metrics.get("std_mm")),
         )

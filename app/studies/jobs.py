@@ -25,9 +25,7 @@ _FLUSH_EVERY_S = 0.5
 
 
 class StudyRefused(SessionError):
-    """A study request the server will not run (too big, unknown part); 422 with the reason."""
-
-    status = 422
+    """A study request the server will not run (too big, unknown part); the message says why."""
 
 
 @functools.cache
@@ -215,7 +213,7 @@ class StudyJobs:
 
 
 class StudyConflict(SessionError):
-    status = 409
+    """A change the study's state does not allow (cancel a finished one, resume a running one)."""
 
 
 __all__ = ["ConfigError", "StudyConflict", "StudyJobs", "StudyRefused", "plan_of"]
