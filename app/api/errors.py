@@ -76,6 +76,10 @@ STATUS: dict[type[Exception], int] = {
     BodyTooLarge: 413,
     MediaTypeUnsupported: 415,
     RequestInvalid: 422,
+    # studies
+    StudyNotFound: 404,
+    StudyRefused: 422,
+    StudyConflict: 409,
 }
 
 
