@@ -11,7 +11,6 @@ from __future__ import annotations
 from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
-from pydantic import BaseModel
 
 from app.parts.library import WorkpieceDeleted, WorkpieceLocked, WorkpieceNotFound
 from app.sessions.manager import CapReached, InvalidTransition, SessionError, SessionNotFound
@@ -40,12 +39,6 @@ class MediaTypeUnsupported(ValueError):
 
 class RequestInvalid(ValueError):
     """The request's form, fields or query do not say what the route needs; the message says which."""
-
-
-class ErrorOut(BaseModel):
-    """Every refusal: one sentence saying what is wrong and how to fix it."""
-
-    detail: str
 
 
 # error class -> HTTP status

@@ -3,11 +3,12 @@
 from fastapi import APIRouter
 
 from app.api.deps import ManagerDep
+from app.api.responses import RESPONSE, Health
 
 router = APIRouter(tags=["health"])
 
 
-@router.get("/health")
+@router.get("/health", response_model=Health, **RESPONSE)
 async def health(manager: ManagerDep) -> dict:
     sessions = manager.list()
     return {

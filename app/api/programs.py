@@ -11,6 +11,7 @@ from starlette.concurrency import run_in_threadpool
 from app.api.deps import ManagerDep as Manager
 from app.api.deps import StoreDep
 from app.api.errors import BodyTooLarge
+from app.api.responses import RESPONSE, ProgramDetail, ProgramPage, ProgramSummary, SessionDetail, download
 from app.sessions.manager import InvalidTransition, json_safe
 from app.sessions.playback_runs import start_playback
 from app.store.database import Program
@@ -53,7 +54,7 @@ def _detail(program: Program) -> dict[str, Any]:
             "metrics": doc.get("metrics"), "knots": doc["knots"]}
 
 
-@router.post("", status_code=201)
+@router.post("", status_code=201, response_model=ProgramDetail, **RESPONSE)
 def save(body: SaveIn, store: StoreDep, manager: Manager) -> dict[str, Any]:
     """Keep a finished teaching session (state "done") as a program."""
     session = manager.get(body.session_id)  # SessionNotFound → 404
@@ -76,7 +77,7 @@ _DOCUMENT_BODY = {"requestBody": {"required": True, "description": "a path docum
                                   "content": {"application/json": {"schema": {"type": "object"}}}}}
 
 
-@router.post("/import", status_code=201, openapi_extra=_DOCUMENT_BODY)
+@router.post("/import", status_code=201, openapi_extra=_DOCUMENT_BODY, response_model=ProgramDetail, **RESPONSE)
 async def import_document(request: Request, store: StoreDep,
                           name: Annotated[str | None, Query(description="program name; empty = part and knot count")] = None
                           ) -> dict[str, Any]:
@@ -99,7 +100,7 @@ async def import_document(request: Request, store: StoreDep,
     return _detail(program)
 
 
-@router.get("")
+@router.get("", response_model=ProgramPage, **RESPONSE)
 def list_programs(store: StoreDep, offset: Annotated[int, Query(ge=0, le=10**9)] = 0,
                   limit: Annotated[int, Query(ge=1, le=MAX_PAGE)] = 50) -> dict[str, Any]:
     """Newest first, without knots: {"items", "total", "offset", "limit"}."""
@@ -107,12 +108,12 @@ def list_programs(store: StoreDep, offset: Annotated[int, Query(ge=0, le=10**9)]
     return {"items": [p.summary() for p in rows], "total": total, "offset": offset, "limit": limit}
 
 
-@router.get("/{program_id}")
+@router.get("/{program_id}", response_model=ProgramDetail, **RESPONSE)
 def get_program(program_id: str, store: StoreDep) -> dict[str, Any]:
     return _detail(store.get(program_id))
 
 
-@router.patch("/{program_id}")
+@router.patch("/{program_id}", response_model=ProgramSummary, **RESPONSE)
 def rename(program_id: str, body: RenameIn, store: StoreDep) -> dict[str, Any]:
     return store.rename(program_id, clean_name(body.name, "name")).summary()
 
@@ -123,7 +124,9 @@ def delete(program_id: str, store: StoreDep) -> Response:
     return Response(status_code=204)
 
 
-@router.get("/{program_id}/export")
+@router.get("/{program_id}/export", response_class=Response, responses=download(
+    {f.media_type.split(";")[0]: "; ".join(g.summary for g in EXPORT_FORMATS.values() if g.media_type == f.media_type)
+     for f in EXPORT_FORMATS.values()}))
 def export(program_id: str, store: StoreDep,
            format: Annotated[Literal[tuple(EXPORT_FORMATS)], Query(description="; ".join(
                f"{f.name}: {f.summary}" for f in EXPORT_FORMATS.values()))] = "json") -> Response:
@@ -134,7 +137,7 @@ def export(program_id: str, store: StoreDep,
                     headers={"Content-Disposition": content_disposition(download.filename)})
 
 
-@router.post("/{program_id}/playback", status_code=201)
+@router.post("/{program_id}/playback", status_code=201, response_model=SessionDetail, **RESPONSE)
 def playback(program_id: str, store: StoreDep, manager: Manager, body: PlaybackIn | None = None) -> dict[str, Any]:
     """Replay the program on the simulated arm: a session of kind "playback", watched at /api/sessions/{id}."""
     body = body or PlaybackIn()

@@ -13,11 +13,18 @@ from pydantic import BaseModel, ConfigDict, Field
 from app.api.deps import ManagerDep as Manager
 from app.api.deps import SessionDep as Session
 from app.api.deps import ViewerDep
+from app.api.responses import RESPONSE, SessionDetail, SessionStatus, SessionSummary, TeachParams, Viewing
 from app.sessions.manager import TERMINAL_STATES
 from sim.algorithms import ALGORITHMS, algorithm_summaries
 from sim.config import SENSOR_PRESETS
 
 router = APIRouter(prefix="/sessions", tags=["sessions"])
+
+# The event stream's body, for OpenAPI: each event's data is one of the JSON objects named here.
+_EVENTS = {200: {"content": {"text/event-stream": {"schema": {
+    "type": "string", "description": "server-sent events: `status` (a SessionStatus), `knot` ({\"knot\": a Knot}), "
+                                     "`state` and `end`, each a JSON object with `type` and `seq`"}}},
+    "description": "the session's events as they happen"}}
 
 # Outer bounds only: they keep nonsense (NaN, negative lengths, huge values) out with a 422 that
 # names the field. The engine's TeachConfig owns the physical limits and says them in ConfigError.
@@ -79,23 +86,23 @@ class SessionIn(BaseModel):
         return params
 
 
-@router.get("/defaults")
+@router.get("/defaults", response_model=TeachParams, **RESPONSE)
 def defaults(request: Request) -> dict[str, Any]:
     """The engine's default parameters (the paper's run), to prefill a form."""
     return request.app.state.defaults
 
 
-@router.post("", status_code=201)
+@router.post("", status_code=201, response_model=SessionDetail, **RESPONSE)
 def create_session(body: SessionIn, manager: Manager) -> dict[str, Any]:
     return manager.create(body.engine_params(), body.speed).detail()
 
 
-@router.get("")
+@router.get("", response_model=list[SessionSummary], **RESPONSE)
 def list_sessions(manager: Manager) -> list[dict[str, Any]]:
     return [s.summary() for s in manager.list()]
 
 
-@router.get("/{session_id}")
+@router.get("/{session_id}", response_model=SessionDetail, **RESPONSE)
 def get_one(session: Session) -> dict[str, Any]:
     return session.detail()
 
@@ -106,37 +113,37 @@ def delete_session(session_id: str, manager: Manager) -> Response:
     return Response(status_code=204)
 
 
-@router.post("/{session_id}/start")
+@router.post("/{session_id}/start", response_model=SessionStatus, **RESPONSE)
 def start(session_id: str, manager: Manager) -> dict[str, Any]:
     return manager.start(session_id).status()
 
 
-@router.post("/{session_id}/pause")
+@router.post("/{session_id}/pause", response_model=SessionStatus, **RESPONSE)
 def pause(session: Session) -> dict[str, Any]:
     session.pause()
     return session.status()
 
 
-@router.post("/{session_id}/resume")
+@router.post("/{session_id}/resume", response_model=SessionStatus, **RESPONSE)
 def resume(session: Session) -> dict[str, Any]:
     session.resume()
     return session.status()
 
 
-@router.post("/{session_id}/stop")
+@router.post("/{session_id}/stop", response_model=SessionStatus, **RESPONSE)
 def stop(session: Session) -> dict[str, Any]:
     session.stop()
     return session.status()
 
 
-@router.post("/{session_id}/view")
+@router.post("/{session_id}/view", response_model=Viewing, **RESPONSE)
 def view(session: Session, viewer: ViewerDep) -> dict[str, Any]:
     """Make the shared 3D viewer show this session."""
     viewer.show(session)
     return {"id": session.id, "viewing": True}
 
 
-@router.get("/{session_id}/events", response_class=EventSourceResponse)
+@router.get("/{session_id}/events", response_class=EventSourceResponse, responses=_EVENTS)
 async def events(session: Session, request: Request) -> AsyncIterable[ServerSentEvent]:
     """Server-sent events: `status` (progress, mode, S1/S2) when it changes, each `knot`, `state`, `end`.
 

@@ -6,10 +6,12 @@ from typing import Annotated, Any
 
 from fastapi import APIRouter, Query, Request
 
+from app.api.responses import RESPONSE, Picks
+
 router = APIRouter(prefix="/viewer", tags=["viewer"])
 
 
-@router.get("/picks")
+@router.get("/picks", response_model=Picks, **RESPONSE)
 def picks(request: Request, after: Annotated[int, Query(ge=0, le=2**53)] = 0) -> dict[str, Any]:
     """Clicks on a part since sequence number `after` (oldest first); `last` is the newest seq to ask after next time."""
     viewer = request.app.state.viewer

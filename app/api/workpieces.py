@@ -17,6 +17,7 @@ from starlette.formparsers import MultiPartException, MultiPartParser
 
 from app.api.deps import CatalogueDep, LibraryDep, ManagerDep, SettingsDep, StoreDep, ViewerDep, WorkpieceDep
 from app.api.errors import BodyTooLarge, MediaTypeUnsupported, RequestInvalid
+from app.api.responses import RESPONSE, Previewing, WorkpieceDeletedOut, WorkpieceDetail, WorkpieceRow, download
 from app.parts.library import WorkpieceLocked, stored_frame
 from app.sessions.manager import LIVE_STATES
 from app.store.database import Program
@@ -109,7 +110,7 @@ def _detail(library: Any, wp: Any) -> dict[str, Any]:
     return out
 
 
-@router.get("")
+@router.get("", response_model=list[WorkpieceRow], **RESPONSE)
 def list_workpieces(catalogue: CatalogueDep) -> list[dict[str, Any]]:
     """Built-ins first, then uploads in the order they came."""
     return [_row(wp) for wp in catalogue.values()]
@@ -172,7 +173,7 @@ def _name(form: dict[str, Any], upload: UploadFile) -> str:
     return clean_name(raw, "name")
 
 
-@router.post("", status_code=201, openapi_extra=_UPLOAD_BODY)
+@router.post("", status_code=201, openapi_extra=_UPLOAD_BODY, response_model=WorkpieceDetail, **RESPONSE)
 async def upload(request: Request, settings: SettingsDep, library: LibraryDep, catalogue: CatalogueDep) -> dict[str, Any]:
     """Upload a part as multipart/form-data (see the request body); 201 with its id, faces, placed bounds and warnings.
 
@@ -237,14 +238,14 @@ async def upload(request: Request, settings: SettingsDep, library: LibraryDep, c
 # --- one part -------------------------------------------------------------------------------------
 
 
-@router.get("/{workpiece_id}")
+@router.get("/{workpiece_id}", response_model=WorkpieceDetail, **RESPONSE)
 def get_workpiece(wp: WorkpieceDep, library: LibraryDep) -> dict[str, Any]:
     """Details of a part: bounds, faces, placement, default line; 410 for a deleted upload."""
     return _detail(library, wp)
 
 
 @router.get("/{workpiece_id}/mesh", response_class=Response,
-            responses={200: {"content": {"model/stl": {}}, "description": "binary STL of the placed part [mm]"}})
+            responses=download({"model/stl": "binary STL of the placed part [mm]"}, binary=True))
 def download_mesh(wp: WorkpieceDep) -> Response:
     """The part as placed on the table, world millimetres, binary STL."""
     data = wp.mesh.export(file_type="stl")
@@ -252,7 +253,7 @@ def download_mesh(wp: WorkpieceDep) -> Response:
                     headers={"Content-Disposition": content_disposition(safe_filename(wp.name, "stl", "workpiece"))})
 
 
-@router.delete("/{workpiece_id}")
+@router.delete("/{workpiece_id}", response_model=WorkpieceDeletedOut, **RESPONSE)
 def delete_workpiece(wp: WorkpieceDep, manager: ManagerDep, store: StoreDep, library: LibraryDep,
                      catalogue: CatalogueDep) -> dict[str, Any]:
     """Delete an uploaded part (its mesh files go); built-ins cannot be deleted (409).
@@ -286,7 +287,7 @@ class PlaceIn(BaseModel):
                                   description="part rotation about Z [deg]")
 
 
-@router.patch("/{workpiece_id}")
+@router.patch("/{workpiece_id}", response_model=WorkpieceDetail, **RESPONSE)
 def place_again(wp: WorkpieceDep, body: PlaceIn, manager: ManagerDep, store: StoreDep, library: LibraryDep,
                 catalogue: CatalogueDep) -> dict[str, Any]:
     """Re-read a stored upload in other units, turned to another up axis, or placed elsewhere (same id, no new upload).
@@ -336,7 +337,7 @@ class PreviewIn(BaseModel):
     end_mm: tuple[float, float] | None = Field(None, description="line end x, y [mm]; empty = the part's own")
 
 
-@router.post("/{workpiece_id}/preview")
+@router.post("/{workpiece_id}/preview", response_model=Previewing, **RESPONSE)
 def preview(wp: WorkpieceDep, viewer: ViewerDep, body: PreviewIn | None = None) -> dict[str, Any]:
     """Show the part (and the line to teach) in the 3D viewer without a session; clicks on it become picks."""
     body = body or PreviewIn()

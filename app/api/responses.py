@@ -1,0 +1,220 @@
+"""The API's response bodies as pydantic models, so /openapi.json types every answer; knots and parameters derived from sim's types.
+
+Routes declare these with `response_model=` and `response_model_exclude_unset=True` (RESPONSE below):
+the body is validated against the model and keeps exactly the keys the route produced, so adding a
+model changed no answer. Models allow extra keys, so a field a route gains before its model does is
+passed on rather than dropped.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import typing
+from typing import Any
+
+from pydantic import BaseModel, ConfigDict, Field, create_model
+
+from sim.config import PathConfig, Placement, ToolConfig
+from sim.path import Knot, Pose, field_table
+
+_OUT = ConfigDict(extra="allow")
+# The keyword arguments every route with a response model passes (see the module docstring).
+RESPONSE = {"response_model_exclude_unset": True}
+
+
+class Out(BaseModel):
+    """Base of every response model: extra keys pass through."""
+
+    model_config = _OUT
+
+
+def _optional(hint: Any) -> Any:
+    return hint if type(None) in typing.get_args(hint) else hint | None
+
+
+def model_of(cls: type, name: str, described: dict[str, str] | None = None, nested: dict[type, type] | None = None) -> type[BaseModel]:
+    """A response model with one optional field per field of the dataclass `cls` (nested dataclasses as their models)."""
+    hints = typing.get_type_hints(cls)
+    described = described or {}
+    nested = nested or {}
+    fields: dict[str, Any] = {}
+    for f in dataclasses.fields(cls):
+        hint = hints[f.name]
+        for inner, model in nested.items():
+            if hint == inner or hint == inner | None:
+                hint = model
+        fields[f.name] = (_optional(hint), Field(None, description=described.get(f.name) or None))
+    return create_model(name, __base__=Out, __doc__=(cls.__doc__ or name).strip().splitlines()[0], **fields)
+
+
+def _descriptions(cls: type) -> dict[str, str]:
+    return {row["name"]: row["description"] for row in field_table(cls)}
+
+
+PoseOut = model_of(Pose, "Pose", _descriptions(Pose))
+KnotOut = model_of(Knot, "Knot", _descriptions(Knot), {Pose: PoseOut})
+ToolOut = model_of(ToolConfig, "ToolParams")
+PathOut = model_of(PathConfig, "PathParams")
+PlacementOut = model_of(Placement, "PlacementParams")
+
+Metrics = dict[str, float | int | None]
+
+
+class TeachParams(Out):
+    """The teaching parameters (TeachConfig.to_dict(): the paper's run unless changed)."""
+
+    workpiece_id: str | None = None
+    placement: PlacementOut | None = None
+    tool: ToolOut | None = None
+    path: PathOut | None = None
+    algorithm: str | None = None
+    seed: int | None = None
+
+
+class PlaybackParams(Out):
+    """What a playback session replays: the program, the mode and the arm's speed."""
+
+    program_id: str
+    mode: str
+    speed_pct: float
+
+
+class Health(Out):
+    status: str
+    sessions: int
+    running: int
+
+
+class SessionStatus(Out):
+    """The live fields of a session (what the event stream's `status` events carry)."""
+
+    id: str
+    state: str = Field(description="created, running, paused, done, stopped or failed")
+    progress: float = Field(description="0 to 1 along the contour")
+    mode: str | None = Field(None, description="the current move: approach, descend, flat, ascend, ...")
+    s1: bool | None = None
+    s2: bool | None = None
+    knot_count: int
+    error: str | None = None
+
+
+class SessionSummary(SessionStatus):
+    """One row of GET /api/sessions."""
+
+    kind: str = Field(description="teach or playback")
+    workpiece_id: str | None = None
+    speed: float = Field(description="real-time factor; 0 = as fast as possible")
+    created_at: float = Field(description="Unix time [s]")
+    metrics: Metrics | None = None
+    deviation: Metrics | None = Field(None, description="playback: the actual TCP against the taught knots [mm]")
+
+
+class TrueContour(Out):
+    s_mm: list[float | None]
+    z_mm: list[float | None]
+
+
+class SessionDetail(SessionSummary):
+    """A session with its parameters, knots and metrics (path-document field names)."""
+
+    params: TeachParams | PlaybackParams | None = None
+    metrics_follow: Metrics | None = Field(None, description="the metrics without the approach knot (like the paper's 35)")
+    knots: list[KnotOut]
+    true_contour_mm: TrueContour | None = None
+
+
+class Viewing(Out):
+    id: str
+    viewing: bool
+
+
+class WorkpieceRow(Out):
+    """One part of GET /api/workpieces: its bounds and its default teaching line."""
+
+    id: str
+    name: str
+    kind: str = Field(description="builtin or upload")
+    bounds_mm: list[list[float]] = Field(description="[[xmin, ymin, zmin], [xmax, ymax, zmax]] as placed [mm]")
+    contour_start_mm: list[float]
+    yaw_deg: float
+    length_mm: float
+
+
+class WorkpieceDetail(WorkpieceRow):
+    """A part with its faces, placement, warnings and (for uploads) how its file is read."""
+
+    faces: int
+    placement: PlacementOut
+    warnings: list[str]
+    units: str | None = None
+    up_axis: str | None = None
+    unit_suggestion: dict[str, Any] | None = None
+    suggested_placement: PlacementOut | None = None
+    source: dict[str, Any] | None = None
+    created_at: float | None = None
+
+
+class WorkpieceDeletedOut(Out):
+    id: str
+    name: str
+    deleted: bool
+    programs_kept: int = Field(description="programs taught on the part, kept with their path documents")
+
+
+class Previewing(Out):
+    id: str
+    previewing: bool
+
+
+class ProgramSummary(Out):
+    """One stored program without its knots."""
+
+    id: str
+    name: str
+    created_at: str = Field(description="ISO 8601, UTC")
+    updated_at: str = Field(description="ISO 8601, UTC")
+    session_id: str | None = None
+    workpiece_id: str | None = None
+    knot_count: int
+    mse_mm2: float | None = None
+    std_mm: float | None = None
+
+
+class ProgramDetail(ProgramSummary):
+    """A stored program with its path document's parameters, part, metrics and knots."""
+
+    params: TeachParams | None = None
+    workpiece: dict[str, Any] | None = None
+    metrics: Metrics | None = None
+    knots: list[KnotOut]
+
+
+class ProgramPage(Out):
+    """GET /api/programs: newest first."""
+
+    items: list[ProgramSummary]
+    total: int
+    offset: int
+    limit: int
+
+
+def download(media_types: dict[str, str], binary: bool = False) -> dict[int | str, dict[str, Any]]:
+    """`responses=` for a route answering a file: each media type's body as a string, with what it holds."""
+    schema = {"type": "string", "format": "binary"} if binary else {"type": "string"}
+    return {200: {"content": {m: {"schema": {**schema, "description": what}} for m, what in media_types.items()},
+                  "description": "the file, as an attachment"}}
+
+
+class Pick(Out):
+    """A click on a part in the 3D view."""
+
+    seq: int
+    workpiece_id: str
+    x_mm: float
+    y_mm: float
+    z_mm: float
+
+
+class Picks(Out):
+    items: list[Pick] = Field(description="oldest first")
+    last: int = Field(description="the newest sequence number: ask with after=last next time")
