@@ -13,8 +13,12 @@ from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 from fastapi.staticfiles import StaticFiles
 
-from app.api import health, programs, sessions, workpieces
+from app.api import auth, health, programs, sessions, users, workpieces
 from app.api import viewer as viewer_api
+from app.auth.accounts import Accounts
+from app.auth.bootstrap import first_admin, refuse_open_without_accounts
+from app.auth.roles import audit_routes
+from app.hardening.ratelimit import RateLimiter
 from app.sessions.manager import SessionError, SessionManager
 from app.settings import Settings
 from app.store.database import Store
@@ -51,6 +55,10 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         cfg.data_dir.mkdir(parents=True, exist_ok=True)
         app.state.settings = cfg
         app.state.store = Store.open(cfg.data_dir, cfg.database_url)
+        app.state.accounts = Accounts(app.state.store, session_hours=cfg.session_hours)
+        first_admin(cfg, app.state.accounts)
+        refuse_open_without_accounts(cfg, app.state.accounts)
+        app.state.login_limiter = RateLimiter(cfg.login_attempts_per_minute, window_s=60.0)
         app.state.workpieces = _catalogue()
         # Uploaded parts survive restarts: rebuilt from <data_dir>/workpieces before the first request.
         app.state.library = WorkpieceLibrary(cfg.data_dir)
@@ -103,7 +111,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         safe = [{k: v for k, v in e.items() if k in ("loc", "msg", "type")} for e in errors]
         return JSONResponse({"detail": words, "errors": safe}, status_code=422)
 
-    for router in (health.router, sessions.router, workpieces.router):
+    for router in (health.router, auth.router, users.router, sessions.router, workpieces.router):
         app.include_router(router, prefix="/api")
     app.include_router(programs.router, prefix="/api")
     app.include_router(viewer_api.router, prefix="/api")
@@ -111,6 +119,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     from app.viewer.proxy import router as viewer_router
 
     app.include_router(viewer_router)
+    audit_routes(app)  # every route declares its role (app/auth/roles.py), or the app does not build
     # Last: a mount at "/" would otherwise shadow /api and /viser.
     app.mount("/", StaticFiles(directory=STATIC_DIR, html=True), name="static")
     return app

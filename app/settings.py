@@ -1,9 +1,10 @@
 """Runtime settings from CONTOUR_TEACH_* environment variables (built in the app factory's lifespan)."""
 
 from pathlib import Path
+from typing import Annotated
 
-from pydantic import Field
-from pydantic_settings import BaseSettings, SettingsConfigDict
+from pydantic import Field, SecretStr, field_validator
+from pydantic_settings import BaseSettings, NoDecode, SettingsConfigDict
 
 
 class Settings(BaseSettings):
@@ -26,3 +27,29 @@ class Settings(BaseSettings):
     max_upload_mb: float = Field(50.0, gt=0, le=2000)
     max_faces: int = Field(500_000, ge=100, le=5_000_000)
     database_url: str | None = None  # CONTOUR_TEACH_DATABASE_URL; unset = sqlite:///<data_dir>/contour-teach.db
+
+    # --- accounts and hardening (app/auth, app/hardening) ---
+    # Host names the app answers to, comma-separated in the variable ("*" = any: only behind a proxy
+    # that checks Host itself). Others get 400: a DNS-rebinding page cannot reach the API.
+    allowed_hosts: Annotated[list[str], NoDecode] = ["localhost", "127.0.0.1", "::1"]
+    # How long a login lasts [h]; then the page asks for the password again.
+    session_hours: float = Field(12.0, gt=0, le=24 * 30)
+    # Login attempts per client address and per user name in a minute; past it 429.
+    login_attempts_per_minute: int = Field(10, ge=1, le=10_000)
+    # Body cap of every JSON endpoint [KB = 1000 bytes], counted as it streams in → 413.
+    max_json_kb: float = Field(1000.0, gt=0, le=100_000)
+    # Per-user storage quotas (count → 429, bytes → 413).
+    quota_programs: int = Field(2000, ge=0, le=10_000_000)
+    quota_program_mb: float = Field(100.0, ge=0, le=1_000_000)
+    quota_parts: int = Field(100, ge=0, le=1_000_000)
+    quota_part_mb: float = Field(500.0, ge=0, le=1_000_000)
+    # First admin, created at start-up when no account exists (Docker: set both, then unset).
+    admin_user: str | None = None
+    admin_password: SecretStr | None = None
+
+    @field_validator("allowed_hosts", mode="before")
+    @classmethod
+    def _split_hosts(cls, value):
+        if isinstance(value, str):
+            value = value.split(",")
+        return [str(v).strip().lower() for v in value if str(v).strip()]

@@ -211,10 +211,11 @@ def test_health_stays_fast_while_sessions_run(client):
     for sid in ids:
         client.post(f"/api/sessions/{sid}/start")
     wait_progress_above(client, ids[0], 0.0)
+    assert sum(1 for s in client.get("/api/sessions").json() if s["state"] == "running") == 2
     worst = 0.0
     for _ in range(20):
         t0 = time.perf_counter()
-        assert client.get("/api/health").json()["running"] == 2
+        assert client.get("/api/health").json() == {"status": "ok"}  # public: nothing about the sessions
         worst = max(worst, time.perf_counter() - t0)
     assert worst < 0.25
     for sid in ids:

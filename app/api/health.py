@@ -1,15 +1,13 @@
-"""Health resource: a cheap liveness probe that never touches the engine."""
+"""Health resource: a cheap, public liveness probe that never touches the engine and tells nothing private."""
 
-from fastapi import APIRouter, Request
+from fastapi import APIRouter, Depends
+
+from app.auth.roles import public
 
 router = APIRouter(tags=["health"])
 
 
-@router.get("/health")
-async def health(request: Request) -> dict:
-    sessions = request.app.state.sessions.list()
-    return {
-        "status": "ok",
-        "sessions": len(sessions),
-        "running": sum(1 for s in sessions if s.state == "running"),
-    }
+@router.get("/health", dependencies=[Depends(public)])
+async def health() -> dict:
+    """Public (Docker's HEALTHCHECK, load balancers): says the app answers, and nothing about its users or work."""
+    return {"status": "ok"}

@@ -8,6 +8,7 @@ from fastapi import APIRouter, Depends, HTTPException, Query, Request, Response
 from pydantic import BaseModel, ConfigDict, Field
 from starlette.concurrency import run_in_threadpool
 
+from app.auth.roles import NOT_FOUND, Principal, require_role
 from app.store.documents import MAX_DOCUMENT_BYTES, DocumentError, check_document, clean_name, default_name, parse_document
 from app.store.downloads import FORMATS, content_disposition, render
 from app.sessions.playback_runs import PlaybackRefused, start_playback
@@ -51,6 +52,16 @@ def get_manager(request: Request) -> SessionManager:
 
 
 StoreDep = Annotated[Store, Depends(get_store)]
+Operator = Annotated[Principal, Depends(require_role("operator"))]
+
+
+def program_owner(conn) -> str | None | object:
+    """The owner id of the program in the path (NOT_FOUND if there is none: the route answers 404)."""
+    exists, owner = conn.app.state.store.owner_of(conn.path_params.get("program_id", ""))
+    return owner if exists else NOT_FOUND
+
+
+OwnerOnly = [Depends(require_role("operator", owner_of=program_owner))]
 Manager = Annotated[SessionManager, Depends(get_manager)]
 
 
@@ -79,7 +90,7 @@ def _detail(program: Program) -> dict[str, Any]:
 
 
 @router.post("", status_code=201)
-def save(body: SaveIn, store: StoreDep, manager: Manager) -> dict[str, Any]:
+def save(body: SaveIn, store: StoreDep, manager: Manager, who: Operator) -> dict[str, Any]:
     """Keep a finished teaching session (state "done") as a program."""
     session = manager.get(body.session_id)  # SessionNotFound → 404
     if session.kind != "teach":
@@ -93,7 +104,7 @@ def save(body: SaveIn, store: StoreDep, manager: Manager) -> dict[str, Any]:
     except DocumentError as exc:  # e.g. a run that recorded no knot
         raise HTTPException(409, f"session {session.id!r} has no program to save: {exc}") from None
     name = _name(body.name) if body.name is not None and body.name.strip() else default_name(doc)
-    return _detail(store.add(name, doc, session_id=session.id))
+    return _detail(store.add(name, doc, session_id=session.id, owner_id=who.user_id))
 
 
 # The body is read by hand (see below), so tell OpenAPI what it is.
@@ -102,7 +113,7 @@ _DOCUMENT_BODY = {"requestBody": {"required": True, "description": "a path docum
 
 
 @router.post("/import", status_code=201, openapi_extra=_DOCUMENT_BODY)
-async def import_document(request: Request, store: StoreDep,
+async def import_document(request: Request, store: StoreDep, who: Operator,
                           name: Annotated[str | None, Query(description="program name; empty = part and knot count")] = None
                           ) -> dict[str, Any]:
     """Store a path document sent as the JSON body (as downloaded, or from `contour-teach teach --out`)."""
@@ -123,11 +134,11 @@ async def import_document(request: Request, store: StoreDep,
         raise _unprocessable(str(exc)) from None
     label = _name(name) if name is not None and name.strip() else default_name(doc)
     # The store is synchronous (a short transaction); keep the event loop free while it runs.
-    program = await run_in_threadpool(store.add, label, doc, None)
+    program = await run_in_threadpool(store.add, label, doc, None, who.user_id)
     return _detail(program)
 
 
-@router.get("")
+@router.get("", dependencies=[Depends(require_role("viewer"))])
 def list_programs(store: StoreDep, offset: Annotated[int, Query(ge=0, le=10**9)] = 0,
                   limit: Annotated[int, Query(ge=1, le=MAX_PAGE)] = 50) -> dict[str, Any]:
     """Newest first, without knots: {"items", "total", "offset", "limit"}."""
@@ -135,12 +146,12 @@ def list_programs(store: StoreDep, offset: Annotated[int, Query(ge=0, le=10**9)]
     return {"items": [p.summary() for p in rows], "total": total, "offset": offset, "limit": limit}
 
 
-@router.get("/{program_id}")
+@router.get("/{program_id}", dependencies=[Depends(require_role("viewer"))])
 def get_program(program_id: str, store: StoreDep) -> dict[str, Any]:
     return _detail(_found(store, program_id))
 
 
-@router.patch("/{program_id}")
+@router.patch("/{program_id}", dependencies=OwnerOnly)
 def rename(program_id: str, body: RenameIn, store: StoreDep) -> dict[str, Any]:
     name = _name(body.name)
     try:
@@ -149,7 +160,7 @@ def rename(program_id: str, body: RenameIn, store: StoreDep) -> dict[str, Any]:
         raise HTTPException(404, str(exc)) from None
 
 
-@router.delete("/{program_id}", status_code=204)
+@router.delete("/{program_id}", status_code=204, dependencies=OwnerOnly)
 def delete(program_id: str, store: StoreDep) -> Response:
     try:
         store.delete(program_id)
@@ -158,7 +169,7 @@ def delete(program_id: str, store: StoreDep) -> Response:
     return Response(status_code=204)
 
 
-@router.get("/{program_id}/export")
+@router.get("/{program_id}/export", dependencies=[Depends(require_role("viewer"))])
 def export(program_id: str, store: StoreDep,
            format: Annotated[Literal["json", "csv", "vplus"], Query(description=" | ".join(FORMATS))] = "json") -> Response:
     """The program as a download: the path document, one CSV row per knot, or a V+ program."""
@@ -168,7 +179,7 @@ def export(program_id: str, store: StoreDep,
                     headers={"Content-Disposition": content_disposition(download.filename)})
 
 
-@router.post("/{program_id}/playback", status_code=201)
+@router.post("/{program_id}/playback", status_code=201, dependencies=[Depends(require_role("operator"))])
 def playback(program_id: str, store: StoreDep, manager: Manager, body: PlaybackIn | None = None) -> dict[str, Any]:
     """Replay the program on the simulated arm: a session of kind "playback", watched at /api/sessions/{id}."""
     body = body or PlaybackIn()

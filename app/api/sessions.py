@@ -10,6 +10,7 @@ from fastapi import APIRouter, Depends, Request, Response
 from fastapi.sse import EventSourceResponse, ServerSentEvent
 from pydantic import BaseModel, ConfigDict, Field
 
+from app.auth.roles import require_role
 from app.sessions.manager import TERMINAL_STATES, ManagedSession, SessionManager
 
 router = APIRouter(prefix="/sessions", tags=["sessions"])
@@ -87,64 +88,64 @@ def get_session(session_id: str, manager: Manager) -> ManagedSession:
 Session = Annotated[ManagedSession, Depends(get_session)]
 
 
-@router.get("/defaults")
+@router.get("/defaults", dependencies=[Depends(require_role("viewer"))])
 def defaults(request: Request) -> dict[str, Any]:
     """The engine's default parameters (the paper's run), to prefill a form."""
     return request.app.state.defaults
 
 
-@router.post("", status_code=201)
+@router.post("", status_code=201, dependencies=[Depends(require_role("operator"))])
 def create_session(body: SessionIn, manager: Manager) -> dict[str, Any]:
     return manager.create(body.engine_params(), body.speed).detail()
 
 
-@router.get("")
+@router.get("", dependencies=[Depends(require_role("viewer"))])
 def list_sessions(manager: Manager) -> list[dict[str, Any]]:
     return [s.summary() for s in manager.list()]
 
 
-@router.get("/{session_id}")
+@router.get("/{session_id}", dependencies=[Depends(require_role("viewer"))])
 def get_one(session: Session) -> dict[str, Any]:
     return session.detail()
 
 
-@router.delete("/{session_id}", status_code=204)
+@router.delete("/{session_id}", status_code=204, dependencies=[Depends(require_role("operator"))])
 def delete_session(session_id: str, manager: Manager) -> Response:
     manager.delete(session_id)
     return Response(status_code=204)
 
 
-@router.post("/{session_id}/start")
+@router.post("/{session_id}/start", dependencies=[Depends(require_role("operator"))])
 def start(session_id: str, manager: Manager) -> dict[str, Any]:
     return manager.start(session_id).status()
 
 
-@router.post("/{session_id}/pause")
+@router.post("/{session_id}/pause", dependencies=[Depends(require_role("operator"))])
 def pause(session: Session) -> dict[str, Any]:
     session.pause()
     return session.status()
 
 
-@router.post("/{session_id}/resume")
+@router.post("/{session_id}/resume", dependencies=[Depends(require_role("operator"))])
 def resume(session: Session) -> dict[str, Any]:
     session.resume()
     return session.status()
 
 
-@router.post("/{session_id}/stop")
+@router.post("/{session_id}/stop", dependencies=[Depends(require_role("operator"))])
 def stop(session: Session) -> dict[str, Any]:
     session.stop()
     return session.status()
 
 
-@router.post("/{session_id}/view")
+@router.post("/{session_id}/view", dependencies=[Depends(require_role("viewer"))])
 def view(session: Session, request: Request) -> dict[str, Any]:
     """Make the shared 3D viewer show this session."""
     request.app.state.viewer.show(session)
     return {"id": session.id, "viewing": True}
 
 
-@router.get("/{session_id}/events", response_class=EventSourceResponse)
+@router.get("/{session_id}/events", response_class=EventSourceResponse, dependencies=[Depends(require_role("viewer"))])
 async def events(session: Session, request: Request) -> AsyncIterable[ServerSentEvent]:
     """Server-sent events: `status` (progress, mode, S1/S2) when it changes, each `knot`, `state`, `end`.
 

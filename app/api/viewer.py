@@ -4,12 +4,14 @@ from __future__ import annotations
 
 from typing import Annotated, Any
 
-from fastapi import APIRouter, Query, Request
+from fastapi import APIRouter, Depends, Query, Request
+
+from app.auth.roles import require_role
 
 router = APIRouter(prefix="/viewer", tags=["viewer"])
 
 
-@router.get("/picks")
+@router.get("/picks", dependencies=[Depends(require_role("viewer"))])
 def picks(request: Request, after: Annotated[int, Query(ge=0, le=2**53)] = 0) -> dict[str, Any]:
     """Clicks on a part since sequence number `after` (oldest first); `last` is the newest seq to ask after next time."""
     viewer = request.app.state.viewer

@@ -5,9 +5,9 @@ from __future__ import annotations
 import math
 from collections.abc import AsyncGenerator
 from pathlib import PurePosixPath
-from typing import Any
+from typing import Annotated, Any
 
-from fastapi import APIRouter, HTTPException, Request, Response
+from fastapi import APIRouter, Depends, HTTPException, Request, Response
 from pydantic import BaseModel, ConfigDict, Field
 from sqlmodel import Session as DbSession
 from sqlmodel import func, select
@@ -15,6 +15,7 @@ from starlette.concurrency import run_in_threadpool
 from starlette.datastructures import UploadFile
 from starlette.formparsers import MultiPartException, MultiPartParser
 
+from app.auth.roles import NOT_FOUND, Principal, require_role
 from app.store.documents import DocumentError, clean_name
 from app.store.downloads import content_disposition, safe_filename
 from app.sessions.manager import LIVE_STATES
@@ -94,7 +95,13 @@ def _find(request: Request, workpiece_id: str) -> Any:
     raise HTTPException(404, f"no workpiece with id {workpiece_id!r}; GET /api/workpieces lists them")
 
 
-@router.get("")
+def part_owner(conn) -> str | None | object:
+    """The owner id of the uploaded part in the path; NOT_FOUND for a built-in or unknown id (the route says why)."""
+    record = conn.app.state.library.records.get(conn.path_params.get("workpiece_id", ""))
+    return NOT_FOUND if record is None else record.get("owner_id")
+
+
+@router.get("", dependencies=[Depends(require_role("viewer"))])
 def list_workpieces(request: Request) -> list[dict[str, Any]]:
     """Built-ins first, then uploads in the order they came."""
     return [_row(wp) for wp in request.app.state.workpieces.values()]
@@ -160,7 +167,7 @@ def _name(form: dict[str, Any], upload: UploadFile) -> str:
 
 
 @router.post("", status_code=201, openapi_extra=_UPLOAD_BODY)
-async def upload(request: Request) -> dict[str, Any]:
+async def upload(request: Request, who: Annotated[Principal, Depends(require_role("operator"))]) -> dict[str, Any]:
     """Upload a part as multipart/form-data (see the request body); 201 with its id, faces, placed bounds and warnings.
 
     413 over `max_upload_mb`; 415 for a type outside STL/OBJ/PLY/GLB or an archive; 422 for anything
@@ -211,7 +218,7 @@ async def upload(request: Request) -> dict[str, Any]:
 
     def build():
         loaded = load_user_mesh(data, file_type, units=units, max_faces=settings.max_faces, max_bytes=max_bytes)
-        return request.app.state.library.add(loaded, placement, name)
+        return request.app.state.library.add(loaded, placement, name, owner_id=who.user_id)
 
     try:
         # Parsing, placing, the ray grid and the file writes are CPU and disk work: off the event loop.
@@ -227,13 +234,13 @@ async def upload(request: Request) -> dict[str, Any]:
 # --- one part -------------------------------------------------------------------------------------
 
 
-@router.get("/{workpiece_id}")
+@router.get("/{workpiece_id}", dependencies=[Depends(require_role("viewer"))])
 def get_workpiece(workpiece_id: str, request: Request) -> dict[str, Any]:
     """Details of a part: bounds, faces, placement, default line; 410 for a deleted upload."""
     return _detail(request, _find(request, workpiece_id))
 
 
-@router.get("/{workpiece_id}/mesh", response_class=Response,
+@router.get("/{workpiece_id}/mesh", response_class=Response, dependencies=[Depends(require_role("viewer"))],
             responses={200: {"content": {"model/stl": {}}, "description": "binary STL of the placed part [mm]"}})
 def download_mesh(workpiece_id: str, request: Request) -> Response:
     """The part as placed on the table, world millimetres, binary STL."""
@@ -243,7 +250,7 @@ def download_mesh(workpiece_id: str, request: Request) -> Response:
                     headers={"Content-Disposition": content_disposition(safe_filename(wp.name, "stl", "workpiece"))})
 
 
-@router.delete("/{workpiece_id}")
+@router.delete("/{workpiece_id}", dependencies=[Depends(require_role("operator", owner_of=part_owner))])
 def delete_workpiece(workpiece_id: str, request: Request) -> dict[str, Any]:
     """Delete an uploaded part (its mesh files go); built-ins cannot be deleted (409).
 
@@ -273,7 +280,7 @@ class PreviewIn(BaseModel):
     end_mm: tuple[float, float] | None = Field(None, description="line end x, y [mm]; empty = the part's own")
 
 
-@router.post("/{workpiece_id}/preview")
+@router.post("/{workpiece_id}/preview", dependencies=[Depends(require_role("viewer"))])
 def preview(workpiece_id: str, request: Request, body: PreviewIn | None = None) -> dict[str, Any]:
     """Show the part (and the line to teach) in the 3D viewer without a session; clicks on it become picks."""
     wp = _find(request, workpiece_id)

@@ -105,7 +105,8 @@ class WorkpieceLibrary:
 
     # --- changes --------------------------------------------------------------------------------
 
-    def add(self, loaded: LoadedMesh, placement: Placement, name: str) -> tuple[Workpiece, dict[str, Any]]:
+    def add(self, loaded: LoadedMesh, placement: Placement, name: str,
+            owner_id: str | None = None) -> tuple[Workpiece, dict[str, Any]]:
         """Place, persist and return the new part; MeshError (422) if placed out of reach, and then nothing is written."""
         wid = new_id()
         # The stored STL holds float32 vertices: round to float32 now, so the part taught right after
@@ -123,8 +124,10 @@ class WorkpieceLibrary:
             "faces": int(len(mesh.faces)),
             "warnings": list(loaded.warnings),
             "created_at": time.time(),
+            "owner_id": owner_id,  # user_account.id of the uploader; None = local mode
         }
         stl = mesh.export(file_type="stl")
+        record["stored_bytes"] = len(stl)  # counted against the owner's quota
         try:
             _write_atomic(self.mesh_path(wid), stl)
             _write_atomic(self._sidecar(wid), json.dumps(record, indent=1).encode("utf-8"))
@@ -142,6 +145,11 @@ class WorkpieceLibrary:
         self._sidecar(wid).unlink(missing_ok=True)
         self.mesh_path(wid).unlink(missing_ok=True)
         return tomb
+
+    def usage(self, owner_id: str | None) -> tuple[int, int]:
+        """(parts, bytes of their stored meshes) uploaded by `owner_id` (None: local mode's), for quotas."""
+        mine = [r for r in self.records.values() if r.get("owner_id") == owner_id]
+        return len(mine), sum(int(r.get("stored_bytes") or 0) for r in mine)
 
     def tombstone(self, wid: str) -> dict[str, Any] | None:
         """The record of a deleted part, or None."""

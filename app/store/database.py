@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import uuid
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
@@ -39,6 +40,8 @@ class Program(SQLModel, table=True):
     knot_count: int
     mse_mm2: float | None = None  # Eq. 15 [mm^2]
     std_mm: float | None = None  # Eq. 16 [mm]
+    owner_id: str | None = Field(default=None, max_length=32, index=True)  # user_account.id; None = local mode
+    document_bytes: int | None = None  # the document's JSON size, counted against its owner's quota
 
     def summary(self) -> dict[str, Any]:
         """The row as the API lists it (no document)."""
@@ -52,6 +55,7 @@ class Program(SQLModel, table=True):
             "knot_count": self.knot_count,
             "mse_mm2": self.mse_mm2,
             "std_mm": self.std_mm,
+            "owner_id": self.owner_id,
         }
 
 
@@ -87,7 +91,42 @@ def _v1_create_program(conn: Connection) -> None:
     md.create_all(conn)
 
 
-MIGRATIONS: list[Callable[[Connection], None]] = [_v1_create_program]
+def _v2_accounts(conn: Connection) -> None:
+    """Users, API keys and login sessions (app/auth/accounts.py); programs record their owner and size."""
+    md = MetaData()
+    Table(
+        "user_account", md,
+        Column("id", String(32), primary_key=True),
+        Column("name", String(32), nullable=False, unique=True),
+        Column("role", String(16), nullable=False),
+        Column("password_hash", String(255), nullable=False),
+        Column("created_at", DateTime(), nullable=False),
+    )
+    Table(
+        "api_key", md,
+        Column("id", String(32), primary_key=True),
+        Column("user_id", String(32), nullable=False, index=True),
+        Column("key_hash", String(64), nullable=False, unique=True),
+        Column("prefix", String(16), nullable=False),
+        Column("label", String(64), nullable=False),
+        Column("created_at", DateTime(), nullable=False),
+        Column("revoked_at", DateTime()),
+    )
+    Table(
+        "login_session", md,
+        Column("token_hash", String(64), primary_key=True),
+        Column("user_id", String(32), nullable=False, index=True),
+        Column("csrf_token", String(64), nullable=False),
+        Column("expires_at", DateTime(), nullable=False),
+    )
+    md.create_all(conn)
+    # Programs stored before accounts existed keep owner_id NULL: made in local mode, an admin's to manage.
+    conn.execute(text("ALTER TABLE program ADD COLUMN owner_id VARCHAR(32)"))
+    conn.execute(text("ALTER TABLE program ADD COLUMN document_bytes INTEGER"))
+    conn.execute(text("CREATE INDEX ix_program_owner_id ON program (owner_id)"))
+
+
+MIGRATIONS: list[Callable[[Connection], None]] = [_v1_create_program, _v2_accounts]
 SCHEMA_VERSION = len(MIGRATIONS)
 
 
@@ -172,6 +211,10 @@ class Store:
             with session.begin():
                 yield session
 
+    def transaction(self, write: bool = False):
+        """One transaction for another module's tables (app/auth): `with store.transaction(write=True) as db:`."""
+        return self._write() if write else self._read()
+
     def migrate(self) -> int:
         """Bring the schema to SCHEMA_VERSION; safe when several processes start at once."""
         with self._writer.connect() as conn:
@@ -196,8 +239,9 @@ class Store:
 
     # --- programs -------------------------------------------------------------------------------
 
-    def add(self, name: str, document: dict[str, Any], session_id: str | None = None) -> Program:
-        """Store a validated path document as a new program."""
+    def add(self, name: str, document: dict[str, Any], session_id: str | None = None,
+            owner_id: str | None = None) -> Program:
+        """Store a validated path document as a new program, owned by `owner_id` (None in local mode)."""
         metrics = document.get("metrics") or {}
         workpiece = document.get("workpiece") or {}
         now = _now()
@@ -212,6 +256,8 @@ class Store:
             knot_count=len(document["knots"]),
             mse_mm2=_number(metrics.get("mse_mm2")),
             std_mm=_number(metrics.get("std_mm")),
+            owner_id=owner_id,
+            document_bytes=document_size(document),
         )
         with self._write() as session:
             session.add(program)
@@ -231,6 +277,21 @@ class Store:
                 .offset(offset).limit(limit)
             ).all()
         return list(rows), int(total)
+
+    def usage(self, owner_id: str | None) -> tuple[int, int]:
+        """(programs, bytes of their documents) owned by `owner_id` (None: local mode's), for quotas."""
+        with self._read() as session:
+            count, size = session.exec(
+                select(func.count(), func.coalesce(func.sum(Program.document_bytes), 0))
+                .where(Program.owner_id == owner_id if owner_id is not None else Program.owner_id.is_(None))
+            ).one()
+        return int(count), int(size)
+
+    def owner_of(self, program_id: str) -> tuple[bool, str | None]:
+        """(whether the program exists, its owner id), reading one column."""
+        with self._read() as session:
+            row = session.exec(select(Program.id, Program.owner_id).where(Program.id == program_id)).first()
+        return (False, None) if row is None else (True, row[1])
 
     def count(self) -> int:
         with self._read() as session:
@@ -254,6 +315,11 @@ def _found(session: Session, program_id: str) -> Program:
     if program is None:
         raise ProgramNotFound(f"no program with id {program_id!r}")
     return program
+
+
+def document_size(document: dict[str, Any]) -> int:
+    """A document's size as stored (compact JSON, UTF-8) [bytes]: what quotas count."""
+    return len(json.dumps(document, separators=(",", ":")).encode("utf-8"))
 
 
 def _number(value: Any) -> float | None:

@@ -8,9 +8,11 @@ import logging
 from pathlib import Path
 
 import websockets
-from fastapi import APIRouter, Request, WebSocket, WebSocketDisconnect
+from fastapi import APIRouter, Depends, WebSocket, WebSocketDisconnect
 from fastapi.responses import FileResponse, RedirectResponse
 from websockets.exceptions import ConnectionClosed
+
+from app.auth.roles import public, require_role
 
 log = logging.getLogger(__name__)
 
@@ -23,18 +25,18 @@ _VISER_CLIENT = Path(importlib.util.find_spec("viser").origin).parent / "client"
 WS_MAX_SIZE = 64 * 1024 * 1024
 
 
-@router.get("/viser")
+@router.get("/viser", dependencies=[Depends(public)])
 def viser_redirect() -> RedirectResponse:
     # The client derives its websocket URL from the page URL minus the trailing slash: /viser/ → ws://…/viser.
     return RedirectResponse("/viser/")
 
 
-@router.get("/viser/")
+@router.get("/viser/", dependencies=[Depends(public)])  # the client page holds no data; its websocket does
 def viser_client() -> FileResponse:
     return FileResponse(_VISER_CLIENT, media_type="text/html; charset=utf-8")
 
 
-@router.websocket("/viser")
+@router.websocket("/viser", dependencies=[Depends(require_role("viewer"))])
 async def viser_socket(ws: WebSocket) -> None:
     """Pipe frames both ways between the browser and viser on 127.0.0.1, keeping viser's subprotocol."""
     port = ws.app.state.viewer.port

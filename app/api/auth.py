@@ -1,0 +1,116 @@
+"""Auth resource: log in and out (a cookie), who am I (mode, role, CSRF token), and my API keys."""
+
+from __future__ import annotations
+
+from typing import Annotated, Any
+
+from fastapi import APIRouter, Depends, HTTPException, Request, Response
+from pydantic import BaseModel, ConfigDict, Field
+from starlette.concurrency import run_in_threadpool
+
+from app.auth.accounts import AccountError
+from app.auth.cookies import SESSION_COOKIE, clear_login_cookie, set_login_cookie
+from app.auth.identity import login_required
+from app.auth.roles import Principal, public, require_role
+from app.hardening.ratelimit import RateLimiter
+
+router = APIRouter(prefix="/auth", tags=["auth"])
+
+_STRICT = ConfigDict(extra="forbid")
+
+
+class LoginIn(BaseModel):
+    model_config = _STRICT
+    name: str = Field(min_length=1, max_length=64)
+    password: str = Field(min_length=1, max_length=256)
+
+
+class KeyIn(BaseModel):
+    model_config = _STRICT
+    label: str = Field("", max_length=64, description="what the key is for (shown in the list)")
+
+
+def _client(request: Request) -> str:
+    return request.client.host if request.client else "unknown"
+
+
+def _me(request: Request, who: Principal | None) -> dict[str, Any]:
+    required = login_required(request.app.state.settings, request.app.state.accounts)
+    return {
+        "mode": "accounts" if required else "local",
+        "login_required": required,
+        "user": who.name if who else None,
+        "role": who.role if who else None,
+        "via": who.via if who else None,
+        "csrf_token": who.csrf_token if who else None,
+    }
+
+
+@router.post("/login", dependencies=[Depends(public)])
+async def login(body: LoginIn, request: Request, response: Response) -> dict[str, Any]:
+    """Check the password; set the HttpOnly login cookie; answer who you are and the CSRF token."""
+    limiter: RateLimiter = request.app.state.login_limiter
+    for key in (f"addr:{_client(request)}", f"user:{body.name.strip().lower()}"):
+        wait = limiter.hit(key)
+        if wait:
+            raise HTTPException(429, f"too many login attempts; try again in {wait:.0f} s",
+                                headers=RateLimiter.header(wait))
+    accounts = request.app.state.accounts
+    user = await run_in_threadpool(accounts.check_password, body.name, body.password)  # Argon2: ~40 ms of CPU
+    if user is None:
+        raise HTTPException(401, "wrong user name or password")
+    token, record = await run_in_threadpool(accounts.new_session, user)
+    set_login_cookie(response, request, token, int(accounts.session_lifetime.total_seconds()))
+    who = Principal(user_id=user.id, name=user.name, role=user.role, via="cookie", csrf_token=record.csrf_token)
+    return _me(request, who)
+
+
+@router.post("/logout", status_code=204, dependencies=[Depends(public)])
+def logout(request: Request) -> Response:
+    """End this browser's login (the cookie is cleared even if it had expired)."""
+    token = request.cookies.get(SESSION_COOKIE)
+    if token:
+        request.app.state.accounts.end_session(token)
+    response = Response(status_code=204)
+    clear_login_cookie(response, request)
+    return response
+
+
+@router.get("/me")
+def me(request: Request, who: Annotated[Principal | None, Depends(public)]) -> dict[str, Any]:
+    """Mode ("local": no accounts, no login; "accounts"), and who this request is from (null = not logged in)."""
+    return _me(request, who)
+
+
+def _account(who: Principal) -> None:
+    if who.user_id is None:
+        raise HTTPException(409, "local mode has no accounts, so no API keys; create an account first: "
+                                 "contour-teach user add NAME --role admin")
+
+
+@router.get("/keys")
+def list_keys(request: Request, who: Annotated[Principal, Depends(require_role("viewer"))]) -> list[dict[str, Any]]:
+    """Your API keys (prefix and label only: a key is shown once, when made)."""
+    _account(who)
+    return [k.summary() for k in request.app.state.accounts.keys(who.user_id)]
+
+
+@router.post("/keys", status_code=201)
+def new_key(request: Request, who: Annotated[Principal, Depends(require_role("viewer"))],
+            body: KeyIn | None = None) -> dict[str, Any]:
+    """A new API key for scripts: send it as 'Authorization: Bearer KEY'. It has your role."""
+    _account(who)
+    accounts = request.app.state.accounts
+    key, token = accounts.new_key(accounts.user(who.name), (body or KeyIn()).label)
+    return {**key.summary(), "key": token}
+
+
+@router.delete("/keys/{key_id}", status_code=204)
+def revoke_key(key_id: str, request: Request, who: Annotated[Principal, Depends(require_role("viewer"))]) -> Response:
+    """Revoke one of your keys (an admin: anybody's); it stops working at once."""
+    _account(who)
+    try:
+        request.app.state.accounts.revoke_key(key_id, None if who.role == "admin" else who.user_id)
+    except AccountError as exc:
+        raise HTTPException(404, str(exc)) from None
+    return Response(status_code=204)
