@@ -16,7 +16,7 @@ import math
 import numpy as np
 
 from sim.config import COBRA_S600, RobotConfig
-from sim.errors import UnreachableError  # noqa: F401 (re-exported: raised here, imported from here)
+from sim.errors import JointLimitError, UnreachableError  # noqa: F401 (re-exported: raised here, imported from here)
 
 
 
@@ -63,18 +63,19 @@ def limit_violation(q: np.ndarray, robot: RobotConfig = COBRA_S600, tol: float =
 
 def ik_solutions(pose: np.ndarray, q_ref: np.ndarray | None = None,
                  robot: RobotConfig = COBRA_S600) -> list[np.ndarray]:
-    """Both elbow solutions for a flange pose (limits not checked); J4 taken nearest q_ref's J4.
+    """Both elbow solutions for a flange pose (joint limits not checked); J4 taken nearest q_ref's J4.
 
-    Raises UnreachableError when the point is outside the annulus the two links can span."""
+    Raises UnreachableError when the point is outside the annulus the arm reaches
+    (robot.inner_reach_mm to robot.reach_mm: inside it both elbows are past the J2 limit)."""
     x, y, z, yaw = (float(v) for v in pose)
     l1, l2 = robot.link1_mm, robot.link2_mm
     r = math.hypot(x, y)
-    if r > l1 + l2:
-        raise UnreachableError(f"({x:.3f}, {y:.3f}) mm is {r - (l1 + l2):.3f} mm beyond the arm's reach "
-                               f"of {l1 + l2:g} mm")
-    if r < abs(l1 - l2):
-        raise UnreachableError(f"({x:.3f}, {y:.3f}) mm is {abs(l1 - l2) - r:.3f} mm inside the arm's "
-                               f"inner reach of {abs(l1 - l2):g} mm")
+    if r > robot.reach_mm:
+        raise UnreachableError(f"({x:.3f}, {y:.3f}) mm is {r - robot.reach_mm:.3f} mm beyond the arm's reach "
+                               f"of {robot.reach_mm:g} mm")
+    if r < robot.inner_reach_mm:
+        raise UnreachableError(f"({x:.3f}, {y:.3f}) mm is {robot.inner_reach_mm - r:.3f} mm inside the arm's "
+                               f"inner reach of {robot.inner_reach_mm:.1f} mm (J2 limit)")
     c2 = np.clip((r * r - l1 * l1 - l2 * l2) / (2 * l1 * l2), -1.0, 1.0)
     q4_ref = 0.0 if q_ref is None else float(q_ref[3])
     out = []
@@ -90,11 +91,15 @@ def ik_solutions(pose: np.ndarray, q_ref: np.ndarray | None = None,
     return out
 
 
-def ik(pose: np.ndarray, q_ref: np.ndarray | None = None, robot: RobotConfig = COBRA_S600) -> np.ndarray:
+def ik(pose: np.ndarray, q_ref: np.ndarray | None = None, robot: RobotConfig = COBRA_S600,
+       elbow: int | None = None) -> np.ndarray:
     """Joints for a flange pose: of the elbow solutions within limits, the one nearest q_ref.
 
-    Raises UnreachableError naming the limit (and by how much) when no solution is within limits."""
+    `elbow` +1 keeps J2 >= 0 (V+ RIGHTY), -1 keeps J2 <= 0 (LEFTY), None lets either do. Raises
+    JointLimitError naming the limit (and by how much) when no solution is within limits."""
     sols = ik_solutions(pose, q_ref, robot)
+    if elbow is not None:
+        sols = [q for q in sols if q[1] * elbow >= 0.0]
     ok, problems = [], []
     for q in sols:
         for alt in _j4_alternatives(q, robot):
@@ -105,7 +110,7 @@ def ik(pose: np.ndarray, q_ref: np.ndarray | None = None, robot: RobotConfig = C
                 problems.append(why)
     if not ok:
         # Report the smallest violation: the one a user can most easily fix.
-        raise UnreachableError(f"pose ({', '.join(f'{v:.3f}' for v in pose)}) is out of limits: "
+        raise JointLimitError(f"pose ({', '.join(f'{v:.3f}' for v in pose)}) is out of limits: "
                                + min(problems, key=_excess))
     if q_ref is None:
         q_ref = np.zeros(4)

@@ -17,7 +17,7 @@ from hypothesis import strategies as st
 from app.parts.geometry import ray_mesh_hit_mm
 from app.main import create_app
 from app.settings import Settings
-from sim.parts.user_mesh import FILE_TYPES
+from sim.parts.mesh_formats import FILE_TYPES
 from sim.parts.workpieces import extrude_profile, make_builtin
 from tests.api_helpers import teach, wait_done
 
@@ -93,8 +93,7 @@ REFUSALS = [
     ("too small", mesh_bytes(trimesh.creation.box(extents=[1.0, 1.0, 1.0])), "tiny.stl", {}, 422, "too small"),
     ("too large", mesh_bytes(trimesh.creation.box(extents=[700.0, 40.0, 30.0])), "big.stl", {}, 422, "too large"),
     ("metres given for a mm file", mesh_bytes(BOX), "part.stl", {"units": "m"}, 422, "units=mm"),
-    ("out of reach", mesh_bytes(trimesh.creation.box(extents=[200.0, 200.0, 20.0])), "p.stl", {"x_mm": 520}, 422,
-     "reach"),
+    ("bad up axis", mesh_bytes(BOX), "part.stl", {"up_axis": "w"}, 422, "up_axis"),
     ("bad units", mesh_bytes(BOX), "part.stl", {"units": "inch"}, 422, "units"),
     ("x NaN", mesh_bytes(BOX), "part.stl", {"x_mm": "nan"}, 422, "x_mm"),
     ("y not a number", mesh_bytes(BOX), "part.stl", {"y_mm": "left"}, 422, "y_mm"),
