@@ -4,19 +4,21 @@ from __future__ import annotations
 
 from typing import Annotated, Any
 
-from fastapi import APIRouter, Depends, HTTPException, Request, Response
+from fastapi import APIRouter, Depends, Request, Response
 from pydantic import BaseModel, ConfigDict, Field
 from starlette.concurrency import run_in_threadpool
 
-from app.auth.accounts import AccountError
+from app.auth.accounts import LocalModeHasNoAccounts
 from app.auth.cookies import SESSION_COOKIE, clear_login_cookie, set_login_cookie
 from app.auth.identity import login_required
-from app.auth.roles import Principal, public, require_role
-from app.hardening.ratelimit import RateLimiter
+from app.auth.roles import NotLoggedIn, Principal, public, require_role
+from app.hardening.ratelimit import RateLimited
 
 router = APIRouter(prefix="/auth", tags=["auth"])
 
 _STRICT = ConfigDict(extra="forbid")
+
+Caller = Annotated[Principal, Depends(require_role("viewer"))]
 
 
 class LoginIn(BaseModel):
@@ -28,10 +30,6 @@ class LoginIn(BaseModel):
 class KeyIn(BaseModel):
     model_config = _STRICT
     label: str = Field("", max_length=64, description="what the key is for (shown in the list)")
-
-
-def _client(request: Request) -> str:
-    return request.client.host if request.client else "unknown"
 
 
 def _me(request: Request, who: Principal | None) -> dict[str, Any]:
@@ -48,17 +46,19 @@ def _me(request: Request, who: Principal | None) -> dict[str, Any]:
 
 @router.post("/login", dependencies=[Depends(public)])
 async def login(body: LoginIn, request: Request, response: Response) -> dict[str, Any]:
-    """Check the password; set the HttpOnly login cookie; answer who you are and the CSRF token."""
-    limiter: RateLimiter = request.app.state.login_limiter
-    for key in (f"addr:{_client(request)}", f"user:{body.name.strip().lower()}"):
+    """Check the password; set the HttpOnly login cookie; answer who you are and the CSRF token.
+
+    Attempts are limited per client address and per user name (CONTOUR_TEACH_LOGIN_ATTEMPTS_PER_MINUTE) → 429."""
+    limiter = request.app.state.login_limiter
+    client = request.client.host if request.client else "unknown"
+    for key in (f"addr:{client}", f"user:{body.name.strip().lower()}"):
         wait = limiter.hit(key)
         if wait:
-            raise HTTPException(429, f"too many login attempts; try again in {wait:.0f} s",
-                                headers=RateLimiter.header(wait))
+            raise RateLimited(f"too many login attempts; try again in {wait:.0f} s", wait)
     accounts = request.app.state.accounts
     user = await run_in_threadpool(accounts.check_password, body.name, body.password)  # Argon2: ~40 ms of CPU
     if user is None:
-        raise HTTPException(401, "wrong user name or password")
+        raise NotLoggedIn("wrong user name or password")
     token, record = await run_in_threadpool(accounts.new_session, user)
     set_login_cookie(response, request, token, int(accounts.session_lifetime.total_seconds()))
     who = Principal(user_id=user.id, name=user.name, role=user.role, via="cookie", csrf_token=record.csrf_token)
@@ -84,20 +84,19 @@ def me(request: Request, who: Annotated[Principal | None, Depends(public)]) -> d
 
 def _account(who: Principal) -> None:
     if who.user_id is None:
-        raise HTTPException(409, "local mode has no accounts, so no API keys; create an account first: "
-                                 "contour-teach user add NAME --role admin")
+        raise LocalModeHasNoAccounts("local mode has no accounts, so no API keys; create an account first: "
+                                     "contour-teach user add NAME --role admin")
 
 
 @router.get("/keys")
-def list_keys(request: Request, who: Annotated[Principal, Depends(require_role("viewer"))]) -> list[dict[str, Any]]:
+def list_keys(request: Request, who: Caller) -> list[dict[str, Any]]:
     """Your API keys (prefix and label only: a key is shown once, when made)."""
     _account(who)
     return [k.summary() for k in request.app.state.accounts.keys(who.user_id)]
 
 
 @router.post("/keys", status_code=201)
-def new_key(request: Request, who: Annotated[Principal, Depends(require_role("viewer"))],
-            body: KeyIn | None = None) -> dict[str, Any]:
+def new_key(request: Request, who: Caller, body: KeyIn | None = None) -> dict[str, Any]:
     """A new API key for scripts: send it as 'Authorization: Bearer KEY'. It has your role."""
     _account(who)
     accounts = request.app.state.accounts
@@ -106,11 +105,8 @@ def new_key(request: Request, who: Annotated[Principal, Depends(require_role("vi
 
 
 @router.delete("/keys/{key_id}", status_code=204)
-def revoke_key(key_id: str, request: Request, who: Annotated[Principal, Depends(require_role("viewer"))]) -> Response:
+def revoke_key(key_id: str, request: Request, who: Caller) -> Response:
     """Revoke one of your keys (an admin: anybody's); it stops working at once."""
     _account(who)
-    try:
-        request.app.state.accounts.revoke_key(key_id, None if who.role == "admin" else who.user_id)
-    except AccountError as exc:
-        raise HTTPException(404, str(exc)) from None
+    request.app.state.accounts.revoke_key(key_id, None if who.role == "admin" else who.user_id)
     return Response(status_code=204)

@@ -2,19 +2,17 @@
 
 from __future__ import annotations
 
-from typing import Annotated, Any, Literal
+from typing import Any, Literal
 
-from fastapi import APIRouter, Depends, HTTPException, Request, Response
+from fastapi import APIRouter, Depends, Request, Response
 from pydantic import BaseModel, ConfigDict, Field
 from starlette.concurrency import run_in_threadpool
 
-from app.auth.accounts import AccountError
-from app.auth.passwords import MAX_PASSWORD_CHARS, MIN_PASSWORD_CHARS, PasswordRefused
-from app.auth.roles import ROLES, Principal, require_role
+from app.auth.passwords import MAX_PASSWORD_CHARS, MIN_PASSWORD_CHARS
+from app.auth.roles import ROLES, require_role
+from app.sessions.manager import InvalidTransition
 
-router = APIRouter(prefix="/users", tags=["users"])
-
-Admin = Annotated[Principal, Depends(require_role("admin"))]
+router = APIRouter(prefix="/users", tags=["users"], dependencies=[Depends(require_role("admin"))])
 
 
 class UserIn(BaseModel):
@@ -25,29 +23,23 @@ class UserIn(BaseModel):
 
 
 @router.get("")
-def list_users(request: Request, _: Admin) -> list[dict[str, Any]]:
+def list_users(request: Request) -> list[dict[str, Any]]:
     return [u.summary() for u in request.app.state.accounts.users()]
 
 
 @router.post("", status_code=201)
-async def add_user(body: UserIn, request: Request, _: Admin) -> dict[str, Any]:
-    try:
-        user = await run_in_threadpool(request.app.state.accounts.add_user, body.name, body.role, body.password)
-    except (AccountError, PasswordRefused) as exc:
-        raise HTTPException(409 if "exists" in str(exc) else 422, str(exc)) from None
+async def add_user(body: UserIn, request: Request) -> dict[str, Any]:
+    user = await run_in_threadpool(request.app.state.accounts.add_user, body.name, body.role, body.password)
     return user.summary()
 
 
 @router.delete("/{name}", status_code=204)
-def remove_user(name: str, request: Request, who: Admin) -> Response:
+def remove_user(name: str, request: Request) -> Response:
     """Remove an account with its keys and logins; what it owns stays (admins manage it)."""
     accounts = request.app.state.accounts
-    try:
-        user = accounts.user(name)
-    except AccountError as exc:
-        raise HTTPException(404, str(exc)) from None
-    admins = [u for u in accounts.users() if u.role == "admin"]
-    if user.role == "admin" and len(admins) == 1 and len(accounts.users()) > 1:
-        raise HTTPException(409, f"{user.name} is the last admin; make another admin first")
+    user = accounts.user(name)  # AccountNotFound → 404
+    users = accounts.users()
+    if user.role == "admin" and sum(u.role == "admin" for u in users) == 1 and len(users) > 1:
+        raise InvalidTransition(f"{user.name} is the last admin; make another admin first")
     accounts.remove_user(user.name)
     return Response(status_code=204)

@@ -26,7 +26,19 @@ _ANY_USERS_TTL_S = 1.0
 
 
 class AccountError(ValueError):
-    """A refused account change (unknown user, taken name, bad role); the message says which."""
+    """A refused account change (a bad name or role); the message says which."""
+
+
+class AccountExists(AccountError):
+    """That user name is taken."""
+
+
+class AccountNotFound(AccountError):
+    """No such user, or no such API key of the caller's."""
+
+
+class LocalModeHasNoAccounts(AccountError):
+    """Asked for something only an account has (API keys) in local mode."""
 
 
 class UserAccount(SQLModel, table=True):
@@ -116,7 +128,7 @@ class Accounts:
                            created_at=_now())
         with self.store.transaction(write=True) as db:
             if db.exec(select(UserAccount).where(UserAccount.name == name)).first() is not None:
-                raise AccountError(f"a user named {name!r} exists already; remove it first or pick another name")
+                raise AccountExists(f"a user named {name!r} exists already; remove it first or pick another name")
             db.add(user)
         self._any_users = (0.0, False)
         return user
@@ -129,7 +141,7 @@ class Accounts:
         with self.store.transaction() as db:
             found = db.exec(select(UserAccount).where(UserAccount.name == clean_user_name(name))).first()
         if found is None:
-            raise AccountError(f"no user named {name!r}; `contour-teach user list` shows them")
+            raise AccountNotFound(f"no user named {name!r}; `contour-teach user list` shows them")
         return found
 
     def names(self) -> dict[str, str]:
@@ -150,7 +162,7 @@ class Accounts:
         """The user if the password is theirs; None otherwise (same cost either way)."""
         try:
             user = self.user(name)
-        except AccountError:
+        except AccountError:  # not found, or not even a valid name: the same answer, at the same cost
             user = None
         ok = verify_password(user.password_hash if user else None, password)
         return user if ok else None
@@ -178,7 +190,7 @@ class Accounts:
         with self.store.transaction(write=True) as db:
             key = db.get(ApiKey, key_id)
             if key is None or (user_id is not None and key.user_id != user_id):
-                raise AccountError(f"no API key {key_id!r} of yours; GET /api/auth/keys lists them")
+                raise AccountNotFound(f"no API key {key_id!r} of yours; GET /api/auth/keys lists them")
             if key.revoked_at is None:
                 key.revoked_at = _now()
         return key

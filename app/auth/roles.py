@@ -18,7 +18,7 @@ import hmac
 from dataclasses import dataclass
 from typing import Callable
 
-from fastapi import FastAPI, HTTPException
+from fastapi import FastAPI, WebSocketException
 from fastapi.dependencies.models import Dependant
 from fastapi.routing import APIRoute, APIWebSocketRoute, iter_route_contexts
 from starlette.requests import HTTPConnection
@@ -52,18 +52,21 @@ class Principal:
 LOCAL_USER = Principal(user_id=None, name="local", role="admin", via="local")
 
 
-class _Denied(HTTPException):
-    pass
+class NotLoggedIn(PermissionError):
+    """No valid credentials (401): log in, or send an API key."""
+
+    headers = {"WWW-Authenticate": 'Bearer realm="contour-teach"'}
 
 
-def _deny(conn: HTTPConnection, status: int, message: str) -> HTTPException:
+class Forbidden(PermissionError):
+    """Logged in, but this needs a higher role, the owner, or the CSRF token (403)."""
+
+
+def _deny(conn: HTTPConnection, error: type[PermissionError], message: str) -> Exception:
     if isinstance(conn, WebSocket):
-        from fastapi import WebSocketException
-
-        # 1008 = policy violation; the browser's viewer shows "disconnected" and the page says why.
+        # 1008 = policy violation: the socket closes before it opens (the viewer shows "disconnected").
         return WebSocketException(code=1008, reason=message[:120])
-    headers = {"WWW-Authenticate": 'Bearer realm="contour-teach"'} if status == 401 else None
-    return _Denied(status_code=status, detail=message, headers=headers)
+    return error(message)
 
 
 def caller(conn: HTTPConnection) -> Principal | None:
@@ -74,7 +77,7 @@ def caller(conn: HTTPConnection) -> Principal | None:
         try:
             conn.state.principal = identify(conn)
         except BadCredentials as exc:
-            raise _deny(conn, 401, str(exc)) from None
+            raise _deny(conn, NotLoggedIn, str(exc)) from None
     return conn.state.principal
 
 
@@ -85,7 +88,7 @@ def _check_csrf(conn: HTTPConnection, who: Principal) -> None:
         return
     sent = conn.headers.get(CSRF_HEADER, "")
     if not (who.csrf_token and hmac.compare_digest(sent.encode(), who.csrf_token.encode())):
-        raise _deny(conn, 403, f"missing or wrong {CSRF_HEADER} header: the page sends the token from "
+        raise _deny(conn, Forbidden, f"missing or wrong {CSRF_HEADER} header: the page sends the token from "
                                "GET /api/auth/me; scripts use an API key (Authorization: Bearer KEY)")
 
 
@@ -104,16 +107,16 @@ def require_role(role: str, *, owner_of: Callable[[HTTPConnection], str | None |
     def check(conn: HTTPConnection) -> Principal:
         who = caller(conn)
         if who is None:
-            raise _deny(conn, 401, "log in first (POST /api/auth/login, or the page at /login.html), "
+            raise _deny(conn, NotLoggedIn, "log in first (POST /api/auth/login, or the page at /login.html), "
                                    "or send an API key as 'Authorization: Bearer KEY'")
         if not who.may(role):
-            raise _deny(conn, 403, f"{who.name} is a {who.role}; this needs the {role} role or higher "
+            raise _deny(conn, Forbidden, f"{who.name} is a {who.role}; this needs the {role} role or higher "
                                    "(an admin can change it: contour-teach user add NAME --role ROLE)")
         _check_csrf(conn, who)
         if owner_of is not None:
             owner = owner_of(conn)
             if owner is not NOT_FOUND and not who.owns(owner):
-                raise _deny(conn, 403, f"this belongs to another user; only its owner or an admin may change it "
+                raise _deny(conn, Forbidden, f"this belongs to another user; only its owner or an admin may change it "
                                        f"({who.name} is a {who.role})")
         return who
 

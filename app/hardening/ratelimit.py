@@ -8,6 +8,14 @@ import time
 from collections import OrderedDict, deque
 
 
+class RateLimited(Exception):
+    """Too many attempts (429); `headers` carries Retry-After."""
+
+    def __init__(self, message: str, wait_s: float):
+        super().__init__(message)
+        self.headers = {"Retry-After": str(max(1, math.ceil(wait_s)))}
+
+
 class RateLimiter:
     """At most `limit` events per `window_s` for each key; `retry_after(key)` says how long to wait."""
 
@@ -34,7 +42,3 @@ class RateLimiter:
             while len(self._hits) > self.max_keys:
                 self._hits.popitem(last=False)
         return wait
-
-    @staticmethod
-    def header(wait_s: float) -> dict[str, str]:
-        return {"Retry-After": str(max(1, math.ceil(wait_s)))}
