@@ -80,9 +80,7 @@ class PlaybackParams(Out):
 
 
 class Health(Out):
-    status: str
-    sessions: int
-    running: int
+    status: str = Field(description="ok while the app answers")
 
 
 class SessionStatus(Out):
@@ -218,3 +216,35 @@ class Pick(Out):
 class Picks(Out):
     items: list[Pick] = Field(description="oldest first")
     last: int = Field(description="the newest sequence number: ask with after=last next time")
+
+
+class Me(Out):
+    """Who a request is from, and whether the server wants a login."""
+
+    mode: str = Field(description="local: no accounts, no login; accounts: log in first")
+    login_required: bool
+    user: str | None = None
+    role: str | None = Field(None, description="viewer, operator or admin")
+    via: str | None = Field(None, description="how the request proved it: cookie or key")
+    csrf_token: str | None = Field(None, description="send it back as X-CSRF-Token on requests that change state")
+
+
+class ApiKeyOut(Out):
+    """An API key as listed: its prefix and label, never the key."""
+
+    id: str
+    prefix: str
+    label: str
+    created_at: str = Field(description="ISO 8601, UTC")
+    revoked: bool
+
+
+class NewApiKey(ApiKeyOut):
+    key: str = Field(description="the key itself, shown this once: send it as 'Authorization: Bearer KEY'")
+
+
+class UserOut(Out):
+    id: str
+    name: str
+    role: str
+    created_at: str = Field(description="ISO 8601, UTC")

@@ -122,8 +122,10 @@ class WorkpieceLibrary:
 
     # --- changes --------------------------------------------------------------------------------
 
-    def add(self, loaded: LoadedMesh, placement: Placement, name: str) -> tuple[Workpiece, dict[str, Any]]:
-        """Place, persist and return the new part with its record (warnings include what keeps the arm from all of it)."""
+    def add(self, loaded: LoadedMesh, placement: Placement, name: str,
+            owner_id: str | None = None) -> tuple[Workpiece, dict[str, Any]]:
+        """Place, persist and return the new part with its record (warnings include what keeps the arm from all
+        of it), owned by `owner_id` (None in local mode)."""
         wid = new_id()
         # The stored STL holds the file's own numbers (its units, its up axis) as float32: round them
         # now and rebuild the part from them, so the part taught right after the upload is bit-for-bit
@@ -141,8 +143,10 @@ class WorkpieceLibrary:
             "faces": int(len(mesh_mm.faces)),
             "created_at": time.time(),
             **_placing(workpiece, loaded, placement),
+            "owner_id": owner_id,  # user_account.id of the uploader; None = local mode
         }
         stl = trimesh.Trimesh(vertices=in_file, faces=loaded.mesh.faces, process=False).export(file_type="stl")
+        record["stored_bytes"] = len(stl)  # counted against the owner's quota
         try:
             _write_atomic(self.mesh_path(wid), stl)
             _write_atomic(self._sidecar(wid), json.dumps(record, indent=1).encode("utf-8"))
@@ -176,6 +180,11 @@ class WorkpieceLibrary:
         self._sidecar(wid).unlink(missing_ok=True)
         self.mesh_path(wid).unlink(missing_ok=True)
         return tomb
+
+    def usage(self, owner_id: str | None) -> tuple[int, int]:
+        """(parts, bytes of their stored meshes) uploaded by `owner_id` (None: local mode's), for quotas."""
+        mine = [r for r in self.records.values() if r.get("owner_id") == owner_id]
+        return len(mine), sum(int(r.get("stored_bytes") or 0) for r in mine)
 
     def tombstone(self, wid: str) -> dict[str, Any] | None:
         """The record of a deleted part, or None."""
