@@ -5,12 +5,13 @@ from __future__ import annotations
 from typing import Any
 
 from annotated_types import Ge, Gt, Le, Lt
-from fastapi import APIRouter
+from fastapi import APIRouter, Depends
 from pydantic import BaseModel, Field
 
 from app.api.deps import SettingsDep
 from app.api.programs import PlaybackIn
 from app.api.sessions import SessionIn
+from app.auth.roles import require_role
 from app.store.downloads import EXPORT_FORMATS
 from sim.algorithms import algorithm_summaries
 from sim.config import RANGES, SENSOR_PRESETS, Placement, TeachConfig
@@ -105,7 +106,7 @@ def _up_axis_summary(axis: str) -> str:
     return f"{axis.upper().replace('-', '−')} up"
 
 
-@router.get("/meta", response_model=MetaOut)
+@router.get("/meta", response_model=MetaOut, dependencies=[Depends(require_role("viewer"))])
 def meta(settings: SettingsDep) -> MetaOut:
     """Sensor presets, algorithms, playback modes and export formats with one line each; every range with its
     unit; the defaults; what an upload accepts; the paper's figures."""

@@ -7,6 +7,8 @@ from typing import Annotated, Any, Literal
 from fastapi import APIRouter, Depends, Query, Request, Response
 from pydantic import BaseModel, ConfigDict, Field
 
+from app.api.responses import download
+from app.auth.roles import NOT_FOUND, Principal, require_role
 from app.sessions.manager import SessionManager, json_safe
 from app.store.downloads import content_disposition
 from app.studies.jobs import StudyJobs, StudyRefused
@@ -112,6 +114,19 @@ def get_jobs(request: Request) -> StudyJobs:
 Jobs = Annotated[StudyJobs, Depends(get_jobs)]
 
 
+def study_owner(conn) -> str | None | object:
+    """The owner id of the study in the path (NOT_FOUND if there is none: the route answers 404)."""
+    exists, owner = conn.app.state.studies.records.owner_of(conn.path_params.get("study_id", ""))
+    return owner if exists else NOT_FOUND
+
+
+# Reading and watching: viewers. Starting, opening a run: operators. Cancel, resume, delete: its owner or an admin.
+VIEWER = [Depends(require_role("viewer"))]
+OPERATOR = [Depends(require_role("operator"))]
+OWNER_ONLY = [Depends(require_role("operator", owner_of=study_owner))]
+Operator = Annotated[Principal, Depends(require_role("operator"))]
+
+
 def _out(jobs: Jobs, study: dict[str, Any], with_rows: bool = True) -> dict[str, Any]:
     from sim.studies.summary import best_per_part, metric_names
 
@@ -122,12 +137,12 @@ def _out(jobs: Jobs, study: dict[str, Any], with_rows: bool = True) -> dict[str,
 
 
 @router.post("", status_code=201, response_model=StudyOut)
-def create(body: StudyIn, jobs: Jobs) -> dict[str, Any]:
+def create(body: StudyIn, jobs: Jobs, who: Operator) -> dict[str, Any]:
     """Start a study; it runs in the background (GET it for progress). 429 past the session cap."""
-    return _out(jobs, jobs.records.get(jobs.create(body.request())["id"]))
+    return _out(jobs, jobs.records.get(jobs.create(body.request(), owner_id=who.user_id)["id"]))
 
 
-@router.get("", response_model=StudyList)
+@router.get("", dependencies=VIEWER, response_model=StudyList)
 def list_studies(jobs: Jobs, offset: Annotated[int, Query(ge=0, le=1_000_000_000)] = 0,
                  limit: Annotated[int, Query(ge=1, le=100)] = 20) -> dict[str, Any]:
     """Newest first, without rows."""
@@ -135,14 +150,15 @@ def list_studies(jobs: Jobs, offset: Annotated[int, Query(ge=0, le=1_000_000_000
     return {"items": [_out(jobs, s, with_rows=False) for s in items], "total": total, "offset": offset, "limit": limit}
 
 
-@router.get("/{study_id}", response_model=StudyOut)
+@router.get("/{study_id}", dependencies=VIEWER, response_model=StudyOut)
 def get_one(study_id: str, jobs: Jobs, rows: bool = True) -> dict[str, Any]:
     """State, progress, best parameters per part and (unless rows=false) the finished runs."""
     return _out(jobs, jobs.records.get(study_id), with_rows=rows)
 
 
-@router.get("/{study_id}/export", response_class=Response,
-            responses={200: {"content": {"text/csv": {}, "application/vnd.apache.parquet": {}}}})
+@router.get("/{study_id}/export", response_class=Response, dependencies=VIEWER,
+            responses=download({"text/csv": "one row per run, units in the column names",
+                                "application/vnd.apache.parquet": "the same rows, typed columns"}))
 def export(study_id: str, jobs: Jobs, format: Literal["csv", "parquet"] = "csv") -> Response:
     """The rows so far as CSV (units in the column names) or Parquet."""
     from sim.studies.tables import to_csv, to_parquet
@@ -157,7 +173,8 @@ def export(study_id: str, jobs: Jobs, format: Literal["csv", "parquet"] = "csv")
                     headers={"Content-Disposition": content_disposition(f"study-{study_id[:8]}.{format}")})
 
 
-@router.get("/{study_id}/heatmap.png", response_class=Response, responses={200: {"content": {"image/png": {}}}})
+@router.get("/{study_id}/heatmap.png", response_class=Response, dependencies=VIEWER,
+            responses=download({"image/png": "the metric over SDD x DX per part, the best framed"}, binary=True))
 def heatmap(study_id: str, jobs: Jobs, metric: Annotated[str | None, Query(max_length=64)] = None) -> Response:
     """Per part, the metric over SDD x DX (one panel per algorithm), the best cell framed."""
     from sim.studies.heatmap import heatmap_png
@@ -173,26 +190,26 @@ def heatmap(study_id: str, jobs: Jobs, metric: Annotated[str | None, Query(max_l
     return Response(heatmap_png(rows, metric), media_type="image/png", headers={"Cache-Control": "no-store"})
 
 
-@router.post("/{study_id}/cancel", response_model=StudyOut)
+@router.post("/{study_id}/cancel", dependencies=OWNER_ONLY, response_model=StudyOut)
 def cancel(study_id: str, jobs: Jobs) -> dict[str, Any]:
     """Stop a running study: finished rows are kept (409 if it is not running)."""
     return _out(jobs, jobs.records.get(jobs.cancel(study_id)["id"]))
 
 
-@router.post("/{study_id}/resume", response_model=StudyOut)
+@router.post("/{study_id}/resume", dependencies=OWNER_ONLY, response_model=StudyOut)
 def resume(study_id: str, jobs: Jobs) -> dict[str, Any]:
     """Run what an interrupted, cancelled or failed study has not finished; finished runs are not redone."""
     return _out(jobs, jobs.records.get(jobs.resume(study_id)["id"]))
 
 
-@router.delete("/{study_id}", status_code=204, response_class=Response)
+@router.delete("/{study_id}", status_code=204, response_class=Response, dependencies=OWNER_ONLY)
 def delete(study_id: str, jobs: Jobs) -> Response:
     """Cancel it if it runs, and forget it with its rows."""
     jobs.delete(study_id)
     return Response(status_code=204)
 
 
-@router.post("/{study_id}/runs/{run}/session", status_code=201, response_model=SessionOpened)
+@router.post("/{study_id}/runs/{run}/session", status_code=201, dependencies=OPERATOR, response_model=SessionOpened)
 def open_run(study_id: str, run: int, jobs: Jobs, request: Request) -> dict[str, Any]:
     """A teaching session (created, not started) with exactly that run's parameters, to watch it in the viewer."""
     manager: SessionManager = request.app.state.sessions

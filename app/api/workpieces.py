@@ -5,9 +5,9 @@ from __future__ import annotations
 import math
 from collections.abc import AsyncGenerator
 from pathlib import PurePosixPath
-from typing import Any, Literal
+from typing import Annotated, Any, Literal
 
-from fastapi import APIRouter, Request, Response
+from fastapi import APIRouter, Depends, Request, Response
 from pydantic import BaseModel, ConfigDict, Field
 from sqlmodel import Session as DbSession
 from sqlmodel import func, select
@@ -17,6 +17,8 @@ from starlette.formparsers import MultiPartException, MultiPartParser
 
 from app.api.deps import CatalogueDep, LibraryDep, ManagerDep, SettingsDep, StoreDep, ViewerDep, WorkpieceDep
 from app.api.errors import BodyTooLarge, MediaTypeUnsupported, RequestInvalid
+from app.api.responses import RESPONSE, Previewing, WorkpieceDeletedOut, WorkpieceDetail, WorkpieceRow, download
+from app.auth.roles import NOT_FOUND, Principal, require_role
 from app.parts.library import WorkpieceLocked, stored_frame
 from app.sessions.manager import LIVE_STATES
 from app.store.database import Program
@@ -109,7 +111,16 @@ def _detail(library: Any, wp: Any) -> dict[str, Any]:
     return out
 
 
-@router.get("")
+def part_owner(conn) -> str | None | object:
+    """The owner id of the uploaded part in the path; NOT_FOUND for a built-in or unknown id (the route says why)."""
+    record = conn.app.state.library.records.get(conn.path_params.get("workpiece_id", ""))
+    return NOT_FOUND if record is None else record.get("owner_id")
+
+
+OwnerOnly = [Depends(require_role("operator", owner_of=part_owner))]
+
+
+@router.get("", dependencies=[Depends(require_role("viewer"))], response_model=list[WorkpieceRow], **RESPONSE)
 def list_workpieces(catalogue: CatalogueDep) -> list[dict[str, Any]]:
     """Built-ins first, then uploads in the order they came."""
     return [_row(wp) for wp in catalogue.values()]
@@ -172,8 +183,8 @@ def _name(form: dict[str, Any], upload: UploadFile) -> str:
     return clean_name(raw, "name")
 
 
-@router.post("", status_code=201, openapi_extra=_UPLOAD_BODY)
-async def upload(request: Request, settings: SettingsDep, library: LibraryDep, catalogue: CatalogueDep) -> dict[str, Any]:
+@router.post("", status_code=201, openapi_extra=_UPLOAD_BODY, response_model=WorkpieceDetail, **RESPONSE)
+async def upload(who: Annotated[Principal, Depends(require_role("operator"))], request: Request, settings: SettingsDep, library: LibraryDep, catalogue: CatalogueDep) -> dict[str, Any]:
     """Upload a part as multipart/form-data (see the request body); 201 with its id, faces, placed bounds and warnings.
 
     413 over `max_upload_mb`; 415 for a type outside STL/OBJ/PLY/GLB or an archive; 422 for anything
@@ -225,7 +236,7 @@ async def upload(request: Request, settings: SettingsDep, library: LibraryDep, c
     def build():
         loaded = load_user_mesh(data, file_type, units=units, up_axis=up_axis, max_faces=settings.max_faces,
                                 max_bytes=max_bytes)
-        return library.add(loaded, placement, name)
+        return library.add(loaded, placement, name, owner_id=who.user_id)
 
     # Parsing, placing, the ray grid and the file writes are CPU and disk work: off the event loop.
     # A refused mesh raises the engine's MeshError kind, which app/api/errors.py answers.
@@ -237,14 +248,14 @@ async def upload(request: Request, settings: SettingsDep, library: LibraryDep, c
 # --- one part -------------------------------------------------------------------------------------
 
 
-@router.get("/{workpiece_id}")
+@router.get("/{workpiece_id}", dependencies=[Depends(require_role("viewer"))], response_model=WorkpieceDetail, **RESPONSE)
 def get_workpiece(wp: WorkpieceDep, library: LibraryDep) -> dict[str, Any]:
     """Details of a part: bounds, faces, placement, default line; 410 for a deleted upload."""
     return _detail(library, wp)
 
 
-@router.get("/{workpiece_id}/mesh", response_class=Response,
-            responses={200: {"content": {"model/stl": {}}, "description": "binary STL of the placed part [mm]"}})
+@router.get("/{workpiece_id}/mesh", response_class=Response, dependencies=[Depends(require_role("viewer"))],
+            responses=download({"model/stl": "binary STL of the placed part [mm]"}, binary=True))
 def download_mesh(wp: WorkpieceDep) -> Response:
     """The part as placed on the table, world millimetres, binary STL."""
     data = wp.mesh.export(file_type="stl")
@@ -252,7 +263,7 @@ def download_mesh(wp: WorkpieceDep) -> Response:
                     headers={"Content-Disposition": content_disposition(safe_filename(wp.name, "stl", "workpiece"))})
 
 
-@router.delete("/{workpiece_id}")
+@router.delete("/{workpiece_id}", dependencies=OwnerOnly, response_model=WorkpieceDeletedOut, **RESPONSE)
 def delete_workpiece(wp: WorkpieceDep, manager: ManagerDep, store: StoreDep, library: LibraryDep,
                      catalogue: CatalogueDep) -> dict[str, Any]:
     """Delete an uploaded part (its mesh files go); built-ins cannot be deleted (409).
@@ -286,7 +297,7 @@ class PlaceIn(BaseModel):
                                   description="part rotation about Z [deg]")
 
 
-@router.patch("/{workpiece_id}")
+@router.patch("/{workpiece_id}", dependencies=OwnerOnly, response_model=WorkpieceDetail, **RESPONSE)
 def place_again(wp: WorkpieceDep, body: PlaceIn, manager: ManagerDep, store: StoreDep, library: LibraryDep,
                 catalogue: CatalogueDep) -> dict[str, Any]:
     """Re-read a stored upload in other units, turned to another up axis, or placed elsewhere (same id, no new upload).
@@ -336,7 +347,7 @@ class PreviewIn(BaseModel):
     end_mm: tuple[float, float] | None = Field(None, description="line end x, y [mm]; empty = the part's own")
 
 
-@router.post("/{workpiece_id}/preview")
+@router.post("/{workpiece_id}/preview", dependencies=[Depends(require_role("viewer"))], response_model=Previewing, **RESPONSE)
 def preview(wp: WorkpieceDep, viewer: ViewerDep, body: PreviewIn | None = None) -> dict[str, Any]:
     """Show the part (and the line to teach) in the 3D viewer without a session; clicks on it become picks."""
     body = body or PreviewIn()
