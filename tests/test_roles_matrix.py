@@ -25,21 +25,30 @@ WATCH_OR_SELF = {
 
 @pytest.fixture(scope="module")
 def team(tmp_path_factory):
-    with team_app(tmp_path_factory.mktemp("data"), max_sessions=64) as t:
+    # Studies run in-process here: the matrix starts one for every state change it tries.
+    with team_app(tmp_path_factory.mktemp("data"), max_sessions=64, study_backend="serial") as t:
         yield t
 
 
 def fresh_ids(team) -> dict[str, str]:
     """A program, an uploaded part, a created session, all olga's, and a key of a spare user: the path's ids."""
+    # The ids of the previous call are done with: their sessions go, so the cap never fills up.
+    for old in team.client.app.state.sessions.list():
+        team.client.app.state.sessions.delete(old.id)
     program = team.as_("olga", "POST", "/api/programs/import", json=minimal_doc())
     part = team.as_("olga", "POST", "/api/workpieces", files={"file": ("box.stl", box_stl(), "model/stl")})
     session = team.as_("olga", "POST", "/api/sessions",
                        json={"speed": 0, "path": {"length_mm": 4.0, "margin_mm": 0.5}})
+    # a one-run study, finished before the matrix uses it (so cancel meets a study that is not running)
+    study = team.as_("olga", "POST", "/api/studies", json={"parts": ["ramp"], "grid": {"sdd_mm": [4.0], "dx_mm": [10.0]}})
+    assert study.status_code == 201, study.text
+    team.client.app.state.studies.join(study.json()["id"])
     accounts = team.client.app.state.accounts
     spare = next((u for u in accounts.users() if u.name == "kim"), None) or accounts.add_user("kim", "viewer", "kim's pass")
     assert program.status_code == part.status_code == session.status_code == 201, (program.text, part.text, session.text)
     return {"program_id": program.json()["id"], "workpiece_id": part.json()["id"],
-            "session_id": session.json()["id"], "key_id": accounts.new_key(spare)[0].id, "name": "nobody"}
+            "session_id": session.json()["id"], "key_id": accounts.new_key(spare)[0].id, "name": "nobody",
+            "study_id": study.json()["id"], "run": "0"}
 
 
 def operations(team):

@@ -123,6 +123,12 @@ class StudyJobs:
         self._lock = threading.Lock()
         records.mark_interrupted()
 
+    def join(self, study_id: str, timeout_s: float | None = None) -> None:
+        """Wait for a study running here to end (tests, shutdown)."""
+        job = self._jobs.get(study_id)
+        if job is not None:
+            job.join(timeout_s)
+
     def live_count(self) -> int:
         with self._lock:
             return sum(1 for j in self._jobs.values() if j.alive)
