@@ -10,7 +10,7 @@ from sim.errors import ConfigError  # noqa: F401 (re-exported: raised here, impo
 
 
 
-# --- the robot: Adept Cobra s600 public figures (GUIDE §2) -------------------------------------
+# --- the robot: Adept Cobra s600 public figures (the Adept datasheet) ------------------------------
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -60,6 +60,8 @@ SDD_RANGE_MM = (1.0, 5.0)
 DX_RANGE_MM = (5.0, 40.0)
 SR_RANGE_MM = (5.0, 30.0)
 SEARCH_TOL_RANGE_MM = (0.005, 1.0)
+MAX_MOVES_RANGE = (1, 100_000)  # path.max_moves when given; unset, the engine scales it to the contour
+RENAMED_FIELDS = {"path.max_steps": "path.max_moves"}  # old name -> name: documents and requests still say it
 CHORD_TOL_RANGE_MM = (0.02, 5.0)
 
 
@@ -74,7 +76,8 @@ class SensorPreset:
 
 SENSOR_PRESETS: dict[str, SensorPreset] = {
     "ideal": SensorPreset(name="ideal", hysteresis_frac=0.0, repeat_sigma_frac=0.0),
-    # Typical inductive switch (GUIDE §3): 10 % hysteresis, repeat accuracy ~2 % (taken as 2 sigma).
+    # Typical inductive switch datasheets: hysteresis ~10 % of the switching distance (at most 20 % by
+    # EN 60947-5-2), repeat accuracy ~2 % on a good part (taken as 2 sigma).
     "inductive": SensorPreset(name="inductive", hysteresis_frac=0.10, repeat_sigma_frac=0.01),
 }
 
@@ -116,7 +119,9 @@ class PathConfig:
     approach_height_mm: TCP height above the table where the approach starts (None = part top + SR + 20);
     search_tol_mm: the bracket a vertical search narrows sensor 1's switching height to (a knot is
     `measured` when its station's height is bracketed this finely); chord_tol_mm: how far
-    adaptive_search lets the polyline through the knots leave the contour."""
+    adaptive_search lets the polyline through the knots leave the contour; max_moves: the moves a run
+    may make before it stops with the knots it has (partial; None = scaled to the contour's length, the
+    step and the algorithm: sim.teach.move_budget; the old name max_steps is read as this)."""
 
     start_mm: tuple[float, float] | None = None
     yaw_deg: float | None = None
@@ -124,7 +129,7 @@ class PathConfig:
     margin_mm: float = 0.5
     step_mm: float | None = None
     approach_height_mm: float | None = None
-    max_steps: int = 400
+    max_moves: int | None = None
     min_clearance_mm: float = 1.0
     search_tol_mm: float = 0.05
     chord_tol_mm: float = 0.1
@@ -144,7 +149,10 @@ class PathConfig:
             _check_range("path.step_mm", self.step_mm, (0.2, 10.0))
         if self.approach_height_mm is not None:
             _check_range("path.approach_height_mm", self.approach_height_mm, (5.0, 220.0))
-        _check_range("path.max_steps", self.max_steps, (1, 5000))
+        if self.max_moves is not None:
+            if isinstance(self.max_moves, bool) or not float(self.max_moves).is_integer():
+                raise ConfigError("path.max_moves", f"{self.max_moves!r} is not a whole number of moves")
+            _check_range("path.max_moves", self.max_moves, MAX_MOVES_RANGE)
         _check_range("path.min_clearance_mm", self.min_clearance_mm, (0.0, 10.0))
         _check_range("path.search_tol_mm", self.search_tol_mm, SEARCH_TOL_RANGE_MM)
         _check_range("path.chord_tol_mm", self.chord_tol_mm, CHORD_TOL_RANGE_MM)
@@ -159,7 +167,9 @@ class PhysicsConfig:
     frame_interval_s: float = 0.01
     settle_tol_rad: float = 2e-6
     settle_tol_m: float = 1e-6
-    settle_vel: float = 1e-4
+    # At rest: every hinge joint slower than settle_vel_rad_s and the quill (J3) slower than settle_vel_m_s.
+    settle_vel_rad_s: float = 1e-4
+    settle_vel_m_s: float = 1e-4
     settle_timeout_s: float = 0.5
 
 
@@ -227,7 +237,7 @@ class TeachConfig:
         """Build from plain JSON-like data (unknown keys are an error that names them)."""
         data = dict(data or {})
         tool = _sub(ToolConfig, data.pop("tool", None) or {}, "tool")
-        path_d = dict(data.pop("path", None) or {})
+        path_d = _renamed(dict(data.pop("path", None) or {}), "path")
         if path_d.get("start_mm") is not None:
             path_d["start_mm"] = tuple(float(v) for v in path_d["start_mm"])
         path = _sub(PathConfig, path_d, "path")
@@ -240,6 +250,22 @@ class TeachConfig:
 
     def with_changes(self, **kw: Any) -> "TeachConfig":
         return replace(self, **kw)
+
+
+def _renamed(data: dict[str, Any], prefix: str) -> dict[str, Any]:
+    """Old field names read as their new ones (given under both names, the values must agree)."""
+    for old, new in RENAMED_FIELDS.items():
+        (old_prefix, old_name), new_name = old.split(".", 1), new.split(".", 1)[1]
+        if old_prefix != prefix or old_name not in data:
+            continue
+        value = data.pop(old_name)
+        if value is None:
+            continue
+        if data.get(new_name) is not None and data[new_name] != value:
+            raise ConfigError(new, f"given as {data[new_name]!r} and under its old name {old_name} as {value!r}; "
+                                   f"give {new_name} only")
+        data[new_name] = value
+    return data
 
 
 def _sub(kind: type, data: dict[str, Any], prefix: str):

@@ -111,12 +111,13 @@ class ArmDriver:
         m, d, p = self.model, self.data, self.physics
         d.ctrl[:4] = goal
         tol = np.array([p.settle_tol_rad, p.settle_tol_rad, p.settle_tol_m, p.settle_tol_rad * 10])
+        vel_tol = np.array([p.settle_vel_rad_s, p.settle_vel_rad_s, p.settle_vel_m_s, p.settle_vel_rad_s])
         chunk = 5
         limit = int(p.settle_timeout_s / self.dt)
         done = 0
         while True:
             err = np.abs(d.qpos[:4] - goal)
-            if np.all(err <= tol) and np.max(np.abs(d.qvel[:4])) <= p.settle_vel:
+            if np.all(err <= tol) and np.all(np.abs(d.qvel[:4]) <= vel_tol):
                 break
             if done >= limit:
                 raise SettleTimeout(f"the arm did not settle within {p.settle_timeout_s} s "

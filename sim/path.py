@@ -286,3 +286,27 @@ class PathDocument:
 
 def _number_or_none(v: Any) -> Any:
     return v if _is_number(v) else None
+
+
+PLAYBACK_FORMAT = "contour-teach/playback@1"
+
+
+@dataclass
+class PlaybackDocument:
+    """A playback run's result: mode (joint | linear), the played knots (with deviation_mm), their
+    metrics against the part, deviation {max_mm, rms_mm, n[, path_max_mm]}, fault and partial as in
+    PathDocument, and the simulated time."""
+
+    mode: str
+    knots: list[Knot]
+    metrics: dict[str, Any] | None = None
+    deviation: dict[str, float] | None = None
+    fault: dict[str, str] | None = None
+    sim_time_s: float | None = None
+    partial: bool = False
+    format: str = PLAYBACK_FORMAT
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"format": self.format, "mode": self.mode, "knots": [k.to_dict() for k in self.knots],
+                "metrics": self.metrics, "deviation": self.deviation, "fault": self.fault,
+                "sim_time_s": self.sim_time_s, "partial": self.partial}

@@ -1,10 +1,13 @@
 """Playback: the taught knots replayed on the simulated arm under physics, like a V+ part program.
 
 `joint` mode moves joint-space cubic segments knot to knot (like MOVE); `linear` mode moves the TCP
-on straight lines (like MOVES), solving IK at every physics step. The arm comes to rest at each knot
-and its TCP (from the simulated joints) is compared with the taught one: `deviation` gives the
-largest and the rms distance [mm]. In `linear` mode `path_max_mm` is the largest distance of the TCP
-from the straight segment while moving (sampled every frame).
+on straight lines (like MOVES), solving IK at every physics step. The arm comes to rest at each knot,
+reads both switches there, and its TCP (from the simulated joints) is compared with the taught one:
+`deviation` gives the largest and the rms distance [mm]. In `linear` mode `path_max_mm` is the
+largest distance of the TCP from the straight segment while moving (sampled every frame). Each played
+knot is a sim.path.Knot: the actual TCP, what it traces of the part (s, z_i, w_i, eps_i: the run has
+metrics of its own), `commanded` = the taught pose and `deviation_mm`. The session is a
+sim.engine.Engine over the same sim.rig.Rig as teaching.
 """
 
 from __future__ import annotations
@@ -14,17 +17,19 @@ from typing import Any, Callable
 
 import numpy as np
 
-from sim.config import COBRA_S600, PhysicsConfig, Placement, ToolConfig
-from sim.kinematics import UnreachableError, fk, ik
+from sim.config import COBRA_S600, PhysicsConfig, Placement, TeachConfig
+from sim.engine import RigEngine
+from sim.errors import EngineFault, PlaybackError  # noqa: F401 (PlaybackError re-exported: raised here)
+from sim.kinematics import ik
+from sim.metrics import knot_metrics
 from sim.motion import ArmDriver, PROFILES, move_duration_s
-from sim.robot import build_scene, home_data, qpos_from_joints
 from sim.parts.workpieces import Workpiece, make_builtin
-from sim.errors import PlaybackError  # noqa: F401 (re-exported: raised here, imported from here)
+from sim.path import Knot, PlaybackDocument, Pose
+from sim.rig import Rig, engine_faults
+from sim.robot import qpos_from_joints
 
 PLAYBACK_MODES = ("joint", "linear")
 APPRO_MM = 50.0
-
-
 
 
 def workpiece_for(doc: dict[str, Any]) -> Workpiece:
@@ -40,8 +45,8 @@ class PlaybackArm:
     Poses are the flange's [x_mm, y_mm, z_mm, yaw_deg]; a move comes to rest before it returns. This
     is what the playback engine and the V+ interpreter move the arm with."""
 
-    def __init__(self, model, data, physics: PhysicsConfig = PhysicsConfig()):
-        self.driver = ArmDriver(model, data, physics)
+    def __init__(self, model, data, physics: PhysicsConfig = PhysicsConfig(), driver: ArmDriver | None = None):
+        self.driver = driver if driver is not None else ArmDriver(model, data, physics)  # a rig's own, if given
 
     def joints(self) -> np.ndarray:
         """Measured joints [j1_deg, j2_deg, j3_mm, j4_deg] (the controller's HERE)."""
@@ -78,122 +83,105 @@ class PlaybackArm:
         self.driver.track(ref, on_frame)
 
 
-class PlaybackSession:
-    """Replays a path document's knots; step() goes to the next knot, run() to the end."""
+class PlaybackSession(RigEngine):
+    """Replays a path document's knots; step() goes to the next knot, run() to the end.
+
+    config: the teaching parameters (tool, line, seed) to play with; None reads them from the document."""
 
     def __init__(self, doc: dict[str, Any], workpiece: Workpiece | None = None, mode: str = "joint",
                  speed_pct: float = 100.0, on_frame: Callable[["PlaybackSession"], None] | None = None,
-                 physics: PhysicsConfig = PhysicsConfig()):
+                 physics: PhysicsConfig = PhysicsConfig(), config: TeachConfig | None = None):
         if mode not in PLAYBACK_MODES:
             raise PlaybackError(f"mode must be one of {PLAYBACK_MODES}, not {mode!r}")
         if not 1.0 <= float(speed_pct) <= 100.0:
             raise PlaybackError(f"speed_pct {speed_pct!r} out of range; allowed 1 to 100")
-        self.taught = list(doc.get("knots") or [])
-        if not self.taught:
+        if not doc.get("knots"):
             raise PlaybackError("the program has no knots to play back")
-        tool_d = (doc.get("params") or {}).get("tool") or {}
-        self.tool = ToolConfig(**{k: tool_d[k] for k in ("sdd_mm", "dx_mm", "sr_mm", "preset", "length_mm",
-                                                         "sensor_radius_mm") if k in tool_d})
+        self.taught = [Knot.from_dict(k, f"knots[{i}]") for i, k in enumerate(doc["knots"])]
+        self.config = config if config is not None else TeachConfig.from_dict(doc.get("params"))
+        self.tool = self.config.tool
         self.workpiece = workpiece if workpiece is not None else workpiece_for(doc)
-        self.model = build_scene(self.workpiece.mesh, tool=self.tool, physics=physics)
-        self.data = home_data(self.model)
-        self.arm = PlaybackArm(self.model, self.data, physics)
-        self.driver = self.arm.driver
+        line = self.workpiece.line_of(self.config.path.start_mm, self.config.path.yaw_deg)
+        self.rig = Rig(self.workpiece, self.tool, physics, line, seed=self.config.seed)
+        self.driver = self.rig.driver
+        self.arm = PlaybackArm(self.model, self.data, physics, driver=self.driver)
         self.mode, self.speed_frac = mode, float(speed_pct) / 100.0
         self.on_frame = on_frame
         self.index = -1  # -1: not yet at the approach point above knot 0
-        self.knots: list[dict[str, Any]] = []  # the played knots: taught and actual TCP, deviation
+        self.knots: list[Knot] = []  # the played knots: actual TCP, its trace, the taught pose, deviation
         self.phase = "approach"
-        self.fault: str | None = None
+        self.fault: EngineFault | None = None
         self._path_max = 0.0
         self._segment: tuple[np.ndarray, np.ndarray] | None = None
-
-    @property
-    def done(self) -> bool:
-        return self.phase == "done"
 
     @property
     def progress(self) -> float:
         return min(1.0, (self.index + 1) / (len(self.taught) + 1)) if not self.done else 1.0
 
-    @property
-    def time_s(self) -> float:
-        return float(self.data.time)
-
-    def tcp_pose_mm(self) -> np.ndarray:
-        flange = fk(self.driver.joints())
-        return flange - np.array([0.0, 0.0, self.tool.length_mm, 0.0])
-
-    def step(self) -> dict[str, Any] | None:
-        if self.done:
-            return None
-        try:
-            return self._step()
-        except (UnreachableError, RuntimeError) as e:
-            self.fault = str(e)
-            self.phase = "done"
-            return None
-
-    def run(self) -> dict[str, Any]:
-        while not self.done:
-            self.step()
-        return self.result()
-
     def deviation(self) -> dict[str, float] | None:
         if not self.knots:
             return None
-        d = np.array([k["deviation_mm"] for k in self.knots])
+        d = np.array([k.deviation_mm for k in self.knots])
         out = {"max_mm": float(d.max()), "rms_mm": float(math.sqrt(float(np.mean(d ** 2)))), "n": int(d.size)}
         if self.mode == "linear":
             out["path_max_mm"] = float(self._path_max)
         return out
 
-    def result(self) -> dict[str, Any]:
-        return {"mode": self.mode, "knots": self.knots, "deviation": self.deviation(), "fault": self.fault,
-                "sim_time_s": self.time_s}
+    def playback_document(self) -> PlaybackDocument:
+        """The run's result: the played knots, their metrics against the part and the knot deviation."""
+        return PlaybackDocument(mode=self.mode, knots=list(self.knots), metrics=knot_metrics(self.knots),
+                                deviation=self.deviation(),
+                                fault=None if self.fault is None else self.fault.to_dict(),
+                                sim_time_s=self.time_s, partial=self.fault is not None)
+
+    def document(self) -> dict[str, Any]:
+        return self.playback_document().to_dict()
 
     # --- internals -----------------------------------------------------------------------------
 
-    def _pose(self, k: dict[str, Any], up_mm: float = 0.0) -> np.ndarray:
-        return np.array([k["x_mm"], k["y_mm"], k["z_mm"] + up_mm, k["yaw_deg"]])
-
-    def _flange(self, tcp: np.ndarray) -> np.ndarray:
-        return tcp + np.array([0.0, 0.0, self.tool.length_mm, 0.0])
-
-    def _step(self) -> dict[str, Any] | None:
+    def _step(self) -> Knot | None:
         if self.index == -1:  # APPRO: above the first knot
-            q = ik(self._flange(self._pose(self.taught[0], APPRO_MM)), self.driver.joints(), COBRA_S600)
-            self.driver.move_joints(q, self._frame_cb(), "cubic", self.speed_frac)
+            self.rig.move_tcp(self._pose(self.taught[0], APPRO_MM), self._frame_callback(), "cubic", self.speed_frac)
             self.index = 0
             self.phase = "playing"
             return None
         if self.index >= len(self.taught):  # DEPART
             tcp = self.tcp_pose_mm() + np.array([0.0, 0.0, APPRO_MM, 0.0])
-            self.driver.move_joints(ik(self._flange(tcp), self.driver.joints(), COBRA_S600), self._frame_cb(),
-                                    "cubic", self.speed_frac)
+            self.rig.move_tcp(tcp, self._frame_callback(), "cubic", self.speed_frac)
             self.phase = "done"
             return None
         k = self.taught[self.index]
         target = self._pose(k)
         if self.mode == "joint" or self.index == 0:
-            q = ik(self._flange(target), self.driver.joints(), COBRA_S600)
-            self.driver.move_joints(q, self._frame_cb(), "cubic", self.speed_frac)
+            self.rig.move_tcp(target, self._frame_callback(), "cubic", self.speed_frac)
         else:
             self._move_linear(self.tcp_pose_mm(), target)
-        actual = self.tcp_pose_mm()
-        dev = float(np.linalg.norm(actual[:3] - target[:3]))
-        played = {"i": k.get("i", self.index), "taught": {"x_mm": target[0], "y_mm": target[1], "z_mm": target[2],
-                                                       "yaw_deg": target[3]},
-                  "x_mm": float(actual[0]), "y_mm": float(actual[1]), "z_mm": float(actual[2]),
-                  "yaw_deg": float(actual[3]), "deviation_mm": dev, "t_s": self.time_s}
+        self.rig.read_switches()  # at rest at the knot, like the teaching run read them
+        played = self._played(k, target)
         self.knots.append(played)
         self.index += 1
         return played
 
+    def _played(self, taught: Knot, target: np.ndarray) -> Knot:
+        actual = self.tcp_pose_mm()
+        x, y, z, yaw = (float(v) for v in actual)
+        s, surface, truth, error = self.rig.trace(x, y, z)
+        s1_v, s2_v = self.rig.volts()
+        return Knot(i=taught.i if taught.i is not None else self.index, s_mm=s, x_mm=x, y_mm=y, z_mm=z, yaw_deg=yaw,
+                    commanded=Pose(*(float(v) for v in target)), joints=[float(v) for v in self.rig.joints()],
+                    s1=self.s1, s2=self.s2, s1_v=s1_v, s2_v=s2_v, mode=taught.mode or "playback",
+                    surface_z_mm=surface, truth_z_mm=truth, error_mm=error, t_s=self.time_s,
+                    deviation_mm=float(np.linalg.norm(actual[:3] - target[:3])))
+
+    @staticmethod
+    def _pose(k: Knot, up_mm: float = 0.0) -> np.ndarray:
+        return np.array([k.x_mm, k.y_mm, k.z_mm + up_mm, k.yaw_deg], dtype=float)
+
     def _move_linear(self, start: np.ndarray, goal: np.ndarray) -> None:
         """A straight TCP line (MOVES)."""
         self._segment = (start[:3].copy(), goal[:3].copy())
-        self.arm.move_line(start, goal, self.speed_frac, on_frame=self._frame_linear, flange_of=self._flange)
+        with engine_faults():
+            self.arm.move_line(start, goal, self.speed_frac, on_frame=self._frame_linear, flange_of=self.rig.flange_of)
         self._segment = None
 
     def _frame_linear(self, t: float) -> None:
@@ -204,8 +192,3 @@ class PlaybackSession:
         self._path_max = max(self._path_max, float(np.linalg.norm(p - (a + u * ab))))
         if self.on_frame is not None:
             self.on_frame(self)
-
-    def _frame_cb(self):
-        if self.on_frame is None:
-            return None
-        return lambda _t: self.on_frame(self)

@@ -2,7 +2,7 @@
 
 World frame = robot base frame, +Z up, origin on the table top at the J1 axis. SI units inside
 MuJoCo. The robot is kept apart from the scene (menagerie habit): `robot_xml()` is the arm and tool,
-`build_scene()` adds the table, the lights and the workpiece mesh (collision off, GUIDE §4).
+`build_scene()` adds the table, the lights and the workpiece mesh (collision off: see build_scene).
 """
 
 from __future__ import annotations
@@ -126,8 +126,8 @@ def build_scene(mesh_mm: trimesh.Trimesh | None = None, *, robot: RobotConfig = 
         faces = np.asarray(mesh_mm.faces, dtype=np.int32)
         spec.add_mesh(name="workpiece_mesh", uservert=verts.ravel().tolist(), userface=faces.ravel().tolist(),
                       maxhullvert=64)
-        # Collision off: MuJoCo collides a mesh by its convex hull, wrong for concave parts (GUIDE §4);
-        # the teaching loop checks clearance by rays instead.
+        # Collision off: MuJoCo collides a mesh by its convex hull, wrong for concave parts; rays and
+        # rangefinders hit the real triangles, so the teaching loop checks clearance by rays instead.
         world.add_geom(name=WORKPIECE_GEOM, type=mujoco.mjtGeom.mjGEOM_MESH, meshname="workpiece_mesh",
                        rgba=[0.7, 0.72, 0.78, 1], group=GROUP_WORKPIECE, contype=0, conaffinity=0)
     return spec.compile()

@@ -1,12 +1,12 @@
 """The teaching engine: approach, then follow the contour by the chosen algorithm, one physics move at a time.
 
-A session runs the paper's programming phase on the simulated arm. Every move is a drive transform
-D(i+1) composed onto P(i) (Eq. 10), turned into the flange pose T4 (Eq. 9), solved by IK and executed
-under MuJoCo physics until the arm settles; the two sensors are then read at rest and decide the next
-move. `step()` does one move (for a live, pausable caller), `run()` goes to the end.
+A session runs the paper's programming phase on the simulated arm (a sim.rig.Rig). Every move is a
+drive transform D(i+1) composed onto P(i) (Eq. 10), turned into the flange pose T4 (Eq. 9), solved by
+IK and executed under MuJoCo physics until the arm settles; the two sensors are then read at rest and
+decide the next move. `step()` does one move (for a live, pausable caller), `run()` goes to the end.
 
 Each knot is a sim.path.Knot (fields, units and meanings defined there); the run's result is a
-sim.path.PathDocument.
+sim.path.PathDocument. The session is a sim.engine.Engine.
 """
 
 from __future__ import annotations
@@ -14,27 +14,38 @@ from __future__ import annotations
 import math
 from typing import Any, Callable
 
-import mujoco
 import numpy as np
 
 from sim.algorithms import Observation, Setup, make_algorithm
-from sim.config import COBRA_S600, TeachConfig
-from sim.kinematics import UnreachableError, fk, ik
-from sim.metrics import knot_metrics, measured_metrics
-from sim.motion import ArmDriver, SettleTimeout
-from sim.robot import GROUP_WORKPIECE, SENSOR_SITES, build_scene, home_data
-from sim.sensors import ProximitySwitch
-from sim.transforms import compose, drive_transform, pose_of, rot_z, t4, tool_transform, trans, travel_drive, \
-    workobject_frame
-from sim.parts.workpieces import Workpiece, make_builtin
+from sim.config import TeachConfig
+from sim.engine import RigEngine
 from sim.errors import TeachFault  # noqa: F401 (re-exported: raised here, imported from here)
+from sim.metrics import knot_metrics, measured_metrics
+from sim.parts.workpieces import Workpiece, make_builtin
 from sim.path import PATH_FORMAT, Knot, PathDocument, Pose, segment_slope  # noqa: F401 (PATH_FORMAT re-exported)
+from sim.rig import Rig
+from sim.transforms import compose, drive_transform, pose_of, rot_z, t4, trans, travel_drive, workobject_frame
+
+# The move limit a run gets unless path.max_moves says otherwise: this many times the most moves its
+# algorithm can need for the approach and every station (a guard against a runaway, never the plan).
+MOVE_BUDGET_FACTOR = 2.0
 
 
+def move_budget(config: TeachConfig, approach_z_mm: float, moves_per_station: float) -> int:
+    """Moves a run may make: path.max_moves, or scaled to the contour (length, step and algorithm).
+
+    The approach descends at most to the table (approach_z_mm / step moves); the follow phase has
+    one station per step along the travel, each costing the algorithm at most moves_per_station."""
+    if config.path.max_moves is not None:
+        return int(config.path.max_moves)
+    step = config.step_mm
+    approach = math.ceil(approach_z_mm / step) + 1
+    stations = math.ceil((config.path.length_mm - 2.0 * config.path.margin_mm) / step) + 1
+    return int(math.ceil(MOVE_BUDGET_FACTOR * (approach + stations * moves_per_station)))
 
 
-class TeachSession:
-    """One teaching run on the simulated arm (see the module docstring for the knot fields)."""
+class TeachSession(RigEngine):
+    """One teaching run on the simulated arm (the knot fields: sim.path.Knot)."""
 
     def __init__(self, config: TeachConfig, workpiece: Workpiece | None = None,
                  on_frame: Callable[["TeachSession"], None] | None = None):
@@ -42,49 +53,30 @@ class TeachSession:
         self.workpiece = (workpiece if workpiece is not None
                           else make_builtin(config.workpiece_id, config.placement))
         tool, path = config.tool, config.path
-        self.model = build_scene(self.workpiece.mesh, tool=tool, physics=config.physics)
-        self.data = home_data(self.model)
-        self.driver = ArmDriver(self.model, self.data, config.physics)
+        self.rig = Rig(self.workpiece, tool, config.physics,
+                       self.workpiece.line_of(path.start_mm, path.yaw_deg), seed=config.seed)
+        self.driver, self.switches, self.tool_t = self.rig.driver, self.rig.switches, self.rig.tool_t
         self.on_frame = on_frame
-        rng = np.random.default_rng(config.seed)
-        preset = tool.sensor_preset
-        self.switches = (ProximitySwitch(tool.sr_mm, preset, rng),
-                         ProximitySwitch(tool.sr_mm - tool.sdd_mm, preset, rng))
-        self.start_xy, self.yaw_deg = self.workpiece.line_of(path.start_mm, path.yaw_deg)
         self.step_mm = config.step_mm
-        self._top_mm = self.workpiece.top_mm  # cached: trimesh re-hashes the mesh on every bounds call
+        self._top_mm = self.rig.top_mm
         self.approach_z_mm = (path.approach_height_mm if path.approach_height_mm is not None
                               else self._top_mm + tool.sr_mm + 20.0)
         self.c_wo = workobject_frame(self.start_xy, self.yaw_deg)
-        self.tool_t = tool_transform(tool.length_mm)
         self.p = trans(path.margin_mm, 0.0, self.approach_z_mm)  # P(0), the TCP in the path frame
         self._p_knot = self.p.copy()  # P at the last knot (P(0) before the first)
         self.travel_mm = path.length_mm - 2.0 * path.margin_mm
         # The algorithm is built from the controller's settings alone and is then fed Observations:
         # it never holds the session, the part or the MuJoCo model.
         self.algorithm = make_algorithm(config.algorithm, Setup.of(self.config))
+        self.max_moves = move_budget(self.config, self.approach_z_mm, self.algorithm.moves_per_station)
         self._reads: dict[float, list[tuple[float, bool]]] = {}  # station -> (commanded z, S1) at rest
         self.phase = "start"  # start -> approach -> follow -> done
         self.mode = "approach"
-        self.s1 = self.s2 = False
         self.knots: list[Knot] = []
         self.moves = 0
         self.fault: TeachFault | None = None
-        self._geomgroup = np.zeros(6, dtype=np.uint8)
-        self._geomgroup[GROUP_WORKPIECE] = 1
-        self._sensor_ids = [self.model.sensor(f"range{k}").id for k in (1, 2)]
-        self._site_ids = [self.model.site(s).id for s in SENSOR_SITES]
-        self._geomid = np.zeros(1, dtype=np.int32)
 
     # --- public ------------------------------------------------------------------------------
-
-    @property
-    def done(self) -> bool:
-        return self.phase == "done"
-
-    @property
-    def time_s(self) -> float:
-        return float(self.data.time)
 
     @property
     def progress(self) -> float:
@@ -98,23 +90,6 @@ class TeachSession:
             return 0.1 * min(1.0, max(0.0, (self.approach_z_mm - self.p[2, 3]) / span))
         return 0.1 + 0.9 * min(1.0, (self.p[0, 3] - self.config.path.margin_mm) / self.travel_mm)
 
-    def step(self) -> Knot | None:
-        """One move under physics; returns the knot it recorded, if any. Faults end the session."""
-        if self.done:
-            return None
-        try:
-            return self._step()
-        except TeachFault as fault:
-            self.fault = fault
-            self.phase = "done"
-            return None
-
-    def run(self) -> dict[str, Any]:
-        """Step to the end and return the path document."""
-        while not self.done:
-            self.step()
-        return self.document()
-
     def metrics(self) -> dict[str, Any]:
         """Eq. 15-16 over every knot as the paper computes them, and the measured knots' own figures."""
         k = self.knots
@@ -123,48 +98,42 @@ class TeachSession:
                                    [q.measured for q in k], self.truth_along_path_mm, self.travel_mm)}
 
     def path_document(self) -> PathDocument:
-        """The typed path document: the one format for the CLI, the API and the exports."""
+        """The typed path document: the one format for the CLI, the API and the exports.
+
+        params record the line, step, approach height and move limit as the run resolved them; after
+        a fault the document is partial and keeps every knot recorded before it."""
         params = self.config.to_dict()
         params["path"].update(start_mm=[float(v) for v in self.start_xy], yaw_deg=float(self.yaw_deg),
-                              step_mm=float(self.step_mm), approach_height_mm=float(self.approach_z_mm))
+                              step_mm=float(self.step_mm), approach_height_mm=float(self.approach_z_mm),
+                              max_moves=self.max_moves)
         return PathDocument(knots=list(self.knots), params=params, workpiece=self.workpiece.describe(),
                             metrics=self.metrics(), fault=None if self.fault is None else self.fault.to_dict(),
-                            sim_time_s=self.time_s, physics_steps=self.driver.steps_taken)
+                            sim_time_s=self.time_s, physics_steps=self.driver.steps_taken,
+                            partial=self.fault is not None)
 
     def document(self) -> dict[str, Any]:
         """The path document as JSON-ready data (PathDocument.to_dict)."""
         return self.path_document().to_dict()
 
-    def beams_mm(self) -> list[tuple[np.ndarray, np.ndarray, bool]]:
-        """For each sensor: beam start and end [mm] (the hit point, or SR long if nothing is near) and state."""
-        out = []
-        for sw, sid, site in zip(self.switches, self._sensor_ids, self._site_ids):
-            start = self.data.site_xpos[site] * 1000.0
-            direction = self.data.site_xmat[site].reshape(3, 3)[:, 2]  # the site's z axis looks down
-            dist = float(self.data.sensordata[self.model.sensor_adr[sid]]) * 1000.0
-            length = dist if 0.0 <= dist <= 2.0 * self.config.tool.sr_mm else sw.switch_mm
-            out.append((start, start + direction * length, sw.state))
-        return out
+    def ranges_mm(self) -> tuple[float, float]:
+        """What the two rangefinders measure now [mm]; -1 where nothing is under the beam."""
+        return self.rig.ranges_mm()
 
-    def truth_along_path_mm(self, s_mm: np.ndarray) -> np.ndarray:
-        """The true surface height [mm] at distances s_mm along the teaching line."""
-        s_mm = np.asarray(s_mm, dtype=float)
-        yaw = math.radians(self.yaw_deg)
-        x = self.start_xy[0] + s_mm * math.cos(yaw)
-        y = self.start_xy[1] + s_mm * math.sin(yaw)
-        return self.workpiece.height_mm(x, y)
-
-    def tcp_pose_mm(self) -> np.ndarray:
-        """Measured TCP [x_mm, y_mm, z_mm, yaw_deg]."""
-        flange = fk(self.driver.joints())
-        return flange - np.array([0.0, 0.0, self.config.tool.length_mm, 0.0])
+    def jog_to(self, x_mm: float, y_mm: float, z_mm: float, yaw_deg: float) -> tuple[bool, bool]:
+        """Move the TCP to a pose under physics (like jogging from a pendant) and read both sensors at rest."""
+        self.rig.move_tcp(np.array([x_mm, y_mm, z_mm, yaw_deg]), self._frame_callback())
+        self._read_sensors()
+        return self.s1, self.s2
 
     # --- the loop ----------------------------------------------------------------------------
 
     def _step(self) -> Knot | None:
-        if self.moves >= self.config.path.max_steps:
-            raise TeachFault("max_steps", f"stopped after {self.moves} moves (path.max_steps); "
-                                          "raise it or shorten the contour")
+        if self.moves >= self.max_moves:
+            how = ("path.max_moves" if self.config.path.max_moves is not None
+                   else f"scaled to this contour, {self.config.algorithm} and the step")
+            raise TeachFault("max_moves", f"stopped after {self.moves} moves (the limit, {how}); the "
+                                          f"{len(self.knots)} knots taught so far are kept (partial); give a "
+                                          f"larger path.max_moves to teach the whole contour")
         if self.phase == "start":
             self._execute(np.eye(4), initial=True)
             self.phase = "approach"
@@ -209,35 +178,16 @@ class TeachSession:
         """Compose D onto P, check clearance, solve IK for T4 and move there under physics."""
         p_next = compose(self.p, d)
         t4m = t4(self.c_wo, self.p, d, self.tool_t)
-        tcp_world = self.c_wo @ p_next
         if not initial:
-            self._check_clearance(self.c_wo @ self.p, tcp_world, turn_deg)
-        try:
-            q = ik(pose_of(t4m), self.driver.joints(), COBRA_S600)
-        except UnreachableError as e:
-            raise TeachFault("unreachable", str(e)) from None
-        try:
-            self.driver.move_joints(q, self._frame if self.on_frame is not None else None)
-        except SettleTimeout as e:
-            raise TeachFault("settle", str(e)) from None
+            self._check_clearance(self.c_wo @ self.p, self.c_wo @ p_next, turn_deg)
+        self.rig.move_flange(pose_of(t4m), self._frame_callback())
         self.p = p_next
         self.moves += 1
         return t4m
 
-    def _frame(self, _sim_time: float) -> None:
-        self.on_frame(self)
-
-    def ranges_mm(self) -> tuple[float, float]:
-        """What the two rangefinders measure now [mm]; -1 where nothing is under the beam."""
-        sd, adr = self.data.sensordata, self.model.sensor_adr
-        vals = [float(sd[adr[i]]) for i in self._sensor_ids]
-        return tuple(v * 1000.0 if v >= 0.0 else -1.0 for v in vals)
-
     def _read_sensors(self) -> None:
-        d1, d2 = self.ranges_mm()
-        self.s1 = self.switches[0].read(d1)
-        self.s2 = self.switches[1].read(d2)
-        self._reads.setdefault(self._station_key(), []).append((float(self.p[2, 3]), bool(self.s1)))
+        s1, _ = self.rig.read_switches()
+        self._reads.setdefault(self._station_key(), []).append((float(self.p[2, 3]), bool(s1)))
 
     def _station_key(self) -> float:
         """Sensor 1's station along the line (a turn about sensor 1 keeps it)."""
@@ -257,14 +207,6 @@ class TeachSession:
         measured = (any(abs(h - z) <= 1e-6 for h in on) and
                     any(z < h <= z + tol + 1e-6 for h, state in reads if not state))
         return measured, None if lo is None else lo - sr, None if hi is None else hi - sr
-
-    def jog_to(self, x_mm: float, y_mm: float, z_mm: float, yaw_deg: float) -> tuple[bool, bool]:
-        """Move the TCP to a pose under physics (like jogging from a pendant) and read both sensors at rest."""
-        flange = np.array([x_mm, y_mm, z_mm + self.config.tool.length_mm, yaw_deg])
-        q = ik(flange, self.driver.joints(), COBRA_S600)
-        self.driver.move_joints(q, self._frame if self.on_frame is not None else None)
-        self._read_sensors()
-        return self.s1, self.s2
 
     def _check_clearance(self, tcp_from: np.ndarray, tcp_to: np.ndarray, turn_deg: float = 0.0) -> None:
         """Fault before a sensor face would come within min_clearance_mm of the part.
@@ -286,7 +228,7 @@ class TeachSession:
                 for ox, oy in offsets:
                     local = np.array([ahead + ox, oy, 0.0, 1.0])
                     pt = tcp @ local
-                    surf = self._surface_z_mm(pt[0], pt[1], pt[2])
+                    surf = self.rig.part_height_below_mm(pt[0], pt[1], pt[2])
                     if surf is None:
                         continue
                     clearance = pt[2] - surf
@@ -298,15 +240,6 @@ class TeachSession:
                                           f"({pt[0]:.1f}, {pt[1]:.1f}, {pt[2]:.1f}) mm "
                                           f"(minimum {limit:g} mm); stopped before touching")
 
-    def _surface_z_mm(self, x_mm: float, y_mm: float, z_mm: float) -> float | None:
-        top = max(z_mm, self._top_mm) / 1000.0 + 0.05
-        pnt = np.array([x_mm / 1000.0, y_mm / 1000.0, top])
-        dist = mujoco.mj_ray(self.model, self.data, pnt, np.array([0.0, 0.0, -1.0]), self._geomgroup, 1, -1,
-                             self._geomid)
-        if dist < 0:
-            return None
-        return (top - dist) * 1000.0
-
     def _record(self, t4m: np.ndarray, mode: str) -> Knot:
         # The knot's drive transform is the whole motion since the previous knot (one Table-1 move,
         # or a search's forward step and probes): P(i+1) = P(i) D(i+1) holds between knots.
@@ -315,10 +248,7 @@ class TeachSession:
         q = self.driver.joints()
         x, y, z, yaw = (float(v) for v in self.tcp_pose_mm())
         cmd = pose_of(self.c_wo @ self.p)
-        direction = np.array([math.cos(math.radians(self.yaw_deg)), math.sin(math.radians(self.yaw_deg))])
-        s = float(np.dot(np.array([x, y]) - np.array(self.start_xy), direction))
-        surface = z - self.config.tool.sr_mm
-        truth = float(self.workpiece.height_mm(x, y))
+        s, surface, truth, error = self.rig.trace(x, y, z)
         if self.knots:
             prev = self.knots[-1]
             slope, slope_deg = segment_slope(s - prev.s_mm, z - prev.z_mm)
@@ -331,7 +261,7 @@ class TeachSession:
             joints=[float(v) for v in q],
             s1=bool(self.s1), s2=bool(self.s2), s1_v=self.switches[0].volts, s2_v=self.switches[1].volts,
             mode=mode, drive=d.tolist(), t4=t4m.tolist(), slope=slope, slope_deg=slope_deg,
-            surface_z_mm=surface, truth_z_mm=truth, error_mm=truth - surface,
+            surface_z_mm=surface, truth_z_mm=truth, error_mm=error,
             measured=measured, bound_min_mm=bound_min, bound_max_mm=bound_max, bearing_deg=self.bearing_deg,
             t_s=self.time_s,
         )

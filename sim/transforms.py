@@ -51,6 +51,17 @@ def tool_transform(tool_length_mm: float) -> np.ndarray:
     return trans(0.0, 0.0, -tool_length_mm)
 
 
+def tcp_of_flange(flange_pose: np.ndarray, tool_t: np.ndarray) -> np.ndarray:
+    """The TCP pose [x_mm, y_mm, z_mm, yaw_deg] of a flange pose: toolT applied (Eq. 9), the yaw kept unwrapped."""
+    m = trans(*flange_pose[:3]) @ rot_z(flange_pose[3]) @ tool_t
+    return np.array([m[0, 3], m[1, 3], m[2, 3], flange_pose[3] + math.degrees(math.atan2(tool_t[1, 0], tool_t[0, 0]))])
+
+
+def flange_of_tcp(tcp_pose: np.ndarray, tool_t: np.ndarray) -> np.ndarray:
+    """The flange pose that puts the TCP at tcp_pose (the inverse of tcp_of_flange)."""
+    return tcp_of_flange(tcp_pose, np.linalg.inv(tool_t))
+
+
 def compose(p_i: np.ndarray, d_next: np.ndarray) -> np.ndarray:
     """Eq. 10: P(i+1) = P(i) D(i+1)."""
     return p_i @ d_next

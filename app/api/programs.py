@@ -80,11 +80,13 @@ def _detail(program: Program) -> dict[str, Any]:
 
 @router.post("", status_code=201)
 def save(body: SaveIn, store: StoreDep, manager: Manager) -> dict[str, Any]:
-    """Keep a finished teaching session (state "done") as a program."""
+    """Keep a finished teaching session (state "done", or "failed" with a partial document) as a program."""
     session = manager.get(body.session_id)  # SessionNotFound → 404
     if session.kind != "teach":
         raise HTTPException(409, f"session {session.id!r} is a {session.kind} session; only a teaching session is saved as a program")
-    if session.state != "done" or session.document is None:
+    # A run its fault (e.g. the move limit) stopped keeps its knots: they are saved, marked partial.
+    kept = session.state == "done" or (session.state == "failed" and bool((session.document or {}).get("partial")))
+    if not kept or session.document is None:
         hint = ("wait until its state is \"done\"" if session.state in ("created", "running", "paused")
                 else "only a finished run has a program; teach it again")
         raise HTTPException(409, f"session {session.id!r} is {session.state}, not done; {hint}")

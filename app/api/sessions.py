@@ -11,6 +11,7 @@ from fastapi.sse import EventSourceResponse, ServerSentEvent
 from pydantic import BaseModel, ConfigDict, Field
 
 from app.sessions.manager import TERMINAL_STATES, ManagedSession, SessionManager
+from sim.config import MAX_MOVES_RANGE
 
 router = APIRouter(prefix="/sessions", tags=["sessions"])
 
@@ -40,7 +41,11 @@ class PathIn(BaseModel):
     margin_mm: float | None = Field(None, ge=0, le=100, description="safety margin at both ends [mm]")
     step_mm: float | None = Field(None, gt=0, le=100, description="step length; empty = SDD [mm]")
     approach_height_mm: float | None = Field(None, gt=0, le=1000, description="TCP height where the approach starts [mm]")
-    max_steps: int | None = Field(None, ge=1, le=100_000, description="moves before the session gives up")
+    max_moves: int | None = Field(None, ge=MAX_MOVES_RANGE[0], le=MAX_MOVES_RANGE[1],
+                                  description="moves before the run stops and keeps the knots it has (partial); "
+                                              "empty = scaled to the contour's length, the step and the algorithm")
+    max_steps: int | None = Field(None, ge=MAX_MOVES_RANGE[0], le=MAX_MOVES_RANGE[1], deprecated=True,
+                                  description="the old name of max_moves (read as it)")
 
 
 class PlacementIn(BaseModel):

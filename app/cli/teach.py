@@ -60,7 +60,9 @@ def add_run_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--step-mm", type=float, default=None, help="step length [mm] (default: SDD)")
     p.add_argument("--approach-height-mm", type=float, default=None,
                    help="TCP height where the approach starts [mm] (default: part top + SR + 20)")
-    p.add_argument("--max-steps", type=int, default=_P.max_steps, help="moves before giving up (default 400)")
+    p.add_argument("--max-moves", "--max-steps", dest="max_moves", type=int, default=None,
+                   help="moves before the run stops and keeps the knots it has (partial); default: scaled to the "
+                        "contour's length, the step and the algorithm (--max-steps is its old name)")
     p.add_argument("--algorithm", default="dual_sensor", choices=["dual_sensor", "edge_search"],
                    help="dual_sensor: the paper's Table 1 (default); edge_search: beyond the paper, searches "
                         "sensor 1's switching height at every station (about 4x the moves)")
@@ -79,7 +81,7 @@ def config_from_args(args: argparse.Namespace) -> TeachConfig:
         "tool": {"sdd_mm": args.sdd_mm, "dx_mm": args.dx_mm, "sr_mm": args.sr_mm, "preset": args.preset},
         "path": {"start_mm": start, "yaw_deg": args.yaw_deg, "length_mm": args.length_mm or _P.length_mm,
                  "margin_mm": args.margin_mm, "step_mm": args.step_mm,
-                 "approach_height_mm": args.approach_height_mm, "max_steps": args.max_steps},
+                 "approach_height_mm": args.approach_height_mm, "max_moves": args.max_moves},
         "algorithm": args.algorithm, "seed": args.seed,
     })
 

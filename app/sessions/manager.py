@@ -12,7 +12,8 @@ from typing import Any, Callable
 from app.parts.geometry import line_of, resolve_line, true_contour_mm
 from sim.config import ConfigError, TeachConfig
 from sim.metrics import knot_metrics
-from sim.path import Knot, follow_knots
+from sim.engine import Engine
+from sim.path import follow_knots
 from sim.teach import TeachFault, TeachSession
 from sim.parts.workpieces import make_builtin
 
@@ -35,11 +36,6 @@ def json_safe(value: Any) -> Any:
     if isinstance(value, (list, tuple)):
         return [json_safe(v) for v in value]
     return value
-
-
-def _knot_dict(knot: Any) -> dict:
-    """A knot as the API shows it (the engines record sim.path.Knot)."""
-    return knot.to_dict() if hasattr(knot, "to_dict") else knot
 
 
 class SessionError(Exception):
@@ -67,8 +63,8 @@ class CapReached(SessionError):
 class ManagedSession:
     """One run (teach, or playback of a program): the engine lives in its own thread; readers see copies.
 
-    `engine_factory(on_frame)` builds the engine in the worker (a TeachSession unless given); any
-    engine with TeachSession's step/done/fault/progress/mode/s1/s2/knots/document() and model/data will do.
+    `engine_factory(on_frame)` builds the engine in the worker (a TeachSession unless given): any
+    sim.engine.Engine (teaching or playback) is driven the same way, and the manager holds no physics.
     """
 
     def __init__(
@@ -78,7 +74,7 @@ class ManagedSession:
         config: TeachConfig,
         workpiece: Any,
         speed: float,
-        frame_sink: Callable[["ManagedSession", TeachSession, bool], None] | None,
+        frame_sink: Callable[["ManagedSession", Engine, bool], None] | None,
         frame_period_s: float,
         kind: str = "teach",
         engine_factory: Callable[[Callable[[Any], None]], Any] | None = None,
@@ -102,7 +98,7 @@ class ManagedSession:
         self.metrics_follow: dict | None = None  # without the approach knot: counted like the paper's 35
         self.document: dict | None = None
         self.deviation: dict | None = None  # playback: actual TCP from each taught knot (max_mm, rms_mm)
-        self.engine: TeachSession | None = None
+        self.engine: Engine | None = None
         # Append-only log read by the SSE stream by index (list.append is atomic under the GIL).
         self.events: list[dict] = []
         self._lock = threading.Lock()
@@ -133,6 +129,7 @@ class ManagedSession:
             "s2": self.s2,
             "knot_count": len(self.knots),
             "error": self.error,
+            "partial": bool(self.document and self.document.get("partial")),
         }
 
     def summary(self) -> dict[str, Any]:
@@ -238,14 +235,15 @@ class ManagedSession:
             if self._stop.is_set():
                 return
             self._collect(engine)
+            # A run that stopped itself keeps what it taught: its document is partial, with the fault.
+            self.document = engine.document()
+            self.metrics = json_safe(self.document.get("metrics"))
+            self.knots = list(self.document.get("knots", self.knots))
+            self.metrics_follow = json_safe(knot_metrics(follow_knots(engine.knots)))
+            self.deviation = json_safe(self.document.get("deviation"))
             if engine.fault:
                 self._finish("failed", error=str(engine.fault))
             else:
-                self.document = engine.document()
-                self.metrics = json_safe(self.document.get("metrics"))
-                self.knots = list(self.document.get("knots", self.knots))
-                self.metrics_follow = json_safe(knot_metrics(follow_knots([Knot.from_dict(k) for k in self.knots])))
-                self.deviation = json_safe(self.document.get("deviation"))
                 self.progress = 1.0
                 self._finish("done")
         except TeachFault as exc:
@@ -266,12 +264,12 @@ class ManagedSession:
         self._log("state", state=state, error=error)
         self._log("end", state=state, error=error, metrics=self.metrics)
 
-    def _collect(self, engine: TeachSession) -> None:
+    def _collect(self, engine: Engine) -> None:
         """Copy the engine's live fields and log any knots recorded since the last look."""
         knots = engine.knots
         old = len(self.knots)
         if len(knots) != old:
-            self.knots = self.knots + [_knot_dict(k) for k in knots[old:]]
+            self.knots = self.knots + [k.to_dict() for k in knots[old:]]
             for knot in self.knots[old:]:
                 self._log("knot", knot=knot)
         self.progress = float(engine.progress)
@@ -279,7 +277,7 @@ class ManagedSession:
         self.s1 = bool(engine.s1)
         self.s2 = bool(engine.s2)
 
-    def _on_frame(self, engine: TeachSession) -> None:
+    def _on_frame(self, engine: Engine) -> None:
         """Engine callback every ~10 ms simulated: pause, real-time pacing and viewer frames."""
         if not self._running.is_set():
             paused_at = time.perf_counter()
@@ -298,7 +296,7 @@ class ManagedSession:
                 self._wall0 += lag
         self._push_frame(engine)
 
-    def _push_frame(self, engine: TeachSession, force: bool = False) -> None:
+    def _push_frame(self, engine: Engine, force: bool = False) -> None:
         if self._frame_sink is None:
             return
         now = time.perf_counter()
@@ -326,7 +324,7 @@ class SessionManager:
         self,
         max_sessions: int,
         workpiece_ids: list[str],
-        frame_sink: Callable[[ManagedSession, TeachSession, bool], None] | None = None,
+        frame_sink: Callable[[ManagedSession, Engine, bool], None] | None = None,
         frame_hz: float = 30.0,
         on_start: Callable[[ManagedSession], None] | None = None,
         workpiece_lookup: Callable[[str], Any] | None = None,

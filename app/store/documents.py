@@ -75,8 +75,8 @@ def check_document(data: Any) -> dict[str, Any]:
     """A path document we can store, export and play back (kept as given), or DocumentError saying what is wrong.
 
     Finite numbers and bounded nesting are checked here (untrusted JSON); the fields by sim.path's types."""
-    PathDocument.from_dict(data, max_knots=MAX_KNOTS)
     _check_finite(data, "document")
+    PathDocument.from_dict(data, max_knots=MAX_KNOTS)
     return data
 
 

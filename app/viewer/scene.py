@@ -347,10 +347,7 @@ class Viewer:
                     self._beam_states = states
                     self.beams.colors = np.stack([np.tile(_BEAM_ON if on else _BEAM_OFF, (2, 1)) for on in states])
                 if self._tcp_site is not None:
-                    self.tcp.position = engine.data.site_xpos[self._tcp_site]
-                    quat = np.zeros(4)
-                    mujoco.mju_mat2Quat(quat, engine.data.site_xmat[self._tcp_site])
-                    self.tcp.wxyz = quat
+                    self.tcp.position, self.tcp.wxyz = engine.tcp_frame_m()
                 self._set_knots(managed.knots)
             self.server.flush()
         cost = time.perf_counter() - t0

@@ -74,5 +74,8 @@ class Algorithm(Protocol):
     """Decides the next move from what the controller observed (built from a Setup alone)."""
 
     summary: str  # one line for the CLI, the API's meta and the page
+    # The most moves it makes per station (forward step and any search there): the run's move limit
+    # is scaled from it (sim.teach.move_budget), so a long contour is never cut short by a fixed count.
+    moves_per_station: float
 
     def next_move(self, obs: Observation) -> Move: ...

@@ -29,6 +29,11 @@ class EdgeSearch:
         self._need_forward = True
         self._new_station()
 
+    @property
+    def moves_per_station(self) -> int:
+        """The forward step, at most max_probes probes, and the move back to the highest ON height."""
+        return self.max_probes + 2
+
     def _new_station(self) -> None:
         self._station_z = self._z  # arrival height at this station
         self._lo: float | None = None  # highest height seen ON at this station

@@ -2,7 +2,7 @@
 
 TRANS is Euler Z-Y-Z in mm and degrees: R = Rz(yaw) Ry(pitch) Rz(roll) (V+ Language Reference).
 
-The convention (GUIDE §7). V+ gives a SCARA's flange a frame whose z axis points down the quill,
+The convention (V+ Language Reference). V+ gives a SCARA's flange a frame whose z axis points down the quill,
 into the tool, so a reachable location has pitch 180 and carries the J4 rotation in roll:
 TRANS(x, y, z, 0, 180, roll). Our engine's flange frame (sim/robot.py) has z up and x towards
 sensor 2 (along the direction of travel); the V+ flange frame is that frame turned 180 deg about its

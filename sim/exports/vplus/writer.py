@@ -1,6 +1,6 @@
 """A path document as a V+ program (.v2) a Cobra s600 runs: TOOL, a work frame, TRANS locations, SPEED, APPRO, MOVES, DEPART.
 
-What the program says and why (GUIDE §7, V+ Language Reference):
+What the program says and why (V+ Language Reference; RoboDK's Adept V+ post for the shape):
 - `AUTO` declares the loop counter and the locations, so the program does not clobber globals;
 - `TOOL` puts the TCP where the knots are (sensor 1's face, or the playback tool given);
 - `SET part.frame = TRANS(...)`: the taught line's work frame; locations are `part.frame:kp[i]`, so a

@@ -1,0 +1,188 @@
+"""One rig for every engine: the scene, the driver, the two switches, the tool offset, the beams and the line.
+
+Teaching (sim.teach) and playback (sim.playback) build the same `Rig` and move the arm, read the
+sensors and judge a pose through it, so each fact is written once: the TCP <-> flange offset is
+toolT (sim.transforms.tool_transform), a switch is a ProximitySwitch with its hysteresis, a beam is
+the rangefinder's ray, and s / traced height / truth / error are measured along the line here.
+MuJoCo is SI inside; every value the rig hands out is in millimetres and degrees (`_m` says metres).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterator
+from contextlib import contextmanager
+from typing import Callable, NamedTuple
+
+import mujoco
+import numpy as np
+
+from sim.config import COBRA_S600, PhysicsConfig, ToolConfig
+from sim.errors import EngineFault, SettleTimeout, UnreachableError
+from sim.kinematics import fk, ik
+from sim.motion import ArmDriver
+from sim.parts.workpieces import Workpiece
+from sim.robot import GROUP_WORKPIECE, SENSOR_SITES, TCP_SITE, build_scene, home_data
+from sim.sensors import ProximitySwitch
+from sim.transforms import flange_of_tcp, tcp_of_flange, tool_transform
+
+MM_PER_M = 1000.0
+# A rangefinder reading beyond twice SR is drawn as a beam of the switching distance: the sensor's
+# field ends near SR, and a 1 m ray to the table would only clutter the view.
+BEAM_DRAW_RANGE_FRAC = 2.0
+
+
+class Beam(NamedTuple):
+    """One sensor's beam for the viewer: start (the sensor face) and end (the hit, or the switch distance) [mm]."""
+
+    start_mm: np.ndarray
+    end_mm: np.ndarray
+    on: bool
+
+
+class Trace(NamedTuple):
+    """What a TCP pose says about the contour [mm]: distance along the line, traced height z_i, truth w_i, eps_i."""
+
+    s_mm: float
+    surface_z_mm: float
+    truth_z_mm: float
+    error_mm: float
+
+
+@contextmanager
+def engine_faults() -> Iterator[None]:
+    """A pose the arm cannot take or a move that does not settle becomes the run's EngineFault."""
+    try:
+        yield
+    except UnreachableError as e:
+        raise EngineFault("unreachable", str(e)) from None
+    except SettleTimeout as e:
+        raise EngineFault("settle", str(e)) from None
+
+
+class Rig:
+    """The simulated Cobra s600 with the dual-sensor tool over a placed part, and the line being taught.
+
+    start_xy / yaw_deg: the teaching line (start on the table [mm], direction of travel [deg]);
+    seed: the switches' repeatability noise, so a seed repeats a run."""
+
+    def __init__(self, workpiece: Workpiece, tool: ToolConfig, physics: PhysicsConfig,
+                 line: tuple[tuple[float, float], float], seed: int = 0):
+        self.workpiece, self.tool, self.physics = workpiece, tool, physics
+        self.model = build_scene(workpiece.mesh, tool=tool, physics=physics)
+        self.data = home_data(self.model)
+        self.driver = ArmDriver(self.model, self.data, physics)
+        rng = np.random.default_rng(seed)
+        preset = tool.sensor_preset
+        # Sensor 1 switches at SR, sensor 2 SDD nearer: the difference Table 1 reads.
+        self.switches = (ProximitySwitch(tool.sr_mm, preset, rng),
+                         ProximitySwitch(tool.sr_mm - tool.sdd_mm, preset, rng))
+        self.tool_t = tool_transform(tool.length_mm)
+        self.start_xy, self.yaw_deg = line
+        yaw = math.radians(self.yaw_deg)
+        self._direction = np.array([math.cos(yaw), math.sin(yaw)])
+        self._sensor_adr = [int(self.model.sensor_adr[self.model.sensor(f"range{k}").id]) for k in (1, 2)]
+        self._site_ids = [self.model.site(s).id for s in SENSOR_SITES]
+        self._tcp_site = self.model.site(TCP_SITE).id
+        self.top_mm = workpiece.top_mm  # cached: trimesh re-hashes the mesh on every bounds call
+        self._part_only = np.zeros(6, dtype=np.uint8)
+        self._part_only[GROUP_WORKPIECE] = 1
+        self._hit_geom = np.zeros(1, dtype=np.int32)
+
+    # --- the arm ---------------------------------------------------------------------------------
+
+    @property
+    def time_s(self) -> float:
+        return float(self.data.time)
+
+    def joints(self) -> np.ndarray:
+        """Measured joints [j1_deg, j2_deg, j3_mm, j4_deg] (the controller's HERE)."""
+        return self.driver.joints()
+
+    def tcp_pose_mm(self) -> np.ndarray:
+        """Measured TCP [x_mm, y_mm, z_mm, yaw_deg] from the simulated joints."""
+        return tcp_of_flange(fk(self.joints()), self.tool_t)
+
+    def flange_of(self, tcp_pose: np.ndarray) -> np.ndarray:
+        """The flange pose [mm, deg] that puts the TCP at tcp_pose."""
+        return flange_of_tcp(np.asarray(tcp_pose, dtype=float), self.tool_t)
+
+    def move_flange(self, flange_pose: np.ndarray, on_frame: Callable[[float], None] | None = None,
+                    profile: str = "quintic", speed_frac: float = 1.0) -> None:
+        """IK for a flange pose (nearest the current joints), then a joint move under physics to rest."""
+        with engine_faults():
+            q = ik(flange_pose, self.joints(), COBRA_S600)
+            self.driver.move_joints(q, on_frame, profile, speed_frac)
+
+    def move_tcp(self, tcp_pose: np.ndarray, on_frame: Callable[[float], None] | None = None,
+                 profile: str = "quintic", speed_frac: float = 1.0) -> None:
+        """The same for a TCP pose [mm, deg]."""
+        self.move_flange(self.flange_of(tcp_pose), on_frame, profile, speed_frac)
+
+    def tcp_frame_m(self) -> tuple[np.ndarray, np.ndarray]:
+        """The TCP site's position [m] and orientation (w, x, y, z), for the viewer's frame marker."""
+        quat = np.zeros(4)
+        mujoco.mju_mat2Quat(quat, self.data.site_xmat[self._tcp_site])
+        return self.data.site_xpos[self._tcp_site].copy(), quat
+
+    # --- the sensors -----------------------------------------------------------------------------
+
+    def ranges_mm(self) -> tuple[float, float]:
+        """What the two rangefinders measure now [mm]; -1 where nothing is under the beam."""
+        vals = [float(self.data.sensordata[a]) for a in self._sensor_adr]
+        return tuple(v * MM_PER_M if v >= 0.0 else -1.0 for v in vals)
+
+    def read_switches(self) -> tuple[bool, bool]:
+        """Both switches read (at rest, by the caller's contract): S1, S2 with hysteresis and noise."""
+        d1, d2 = self.ranges_mm()
+        return self.switches[0].read(d1), self.switches[1].read(d2)
+
+    @property
+    def s1(self) -> bool:
+        return self.switches[0].state
+
+    @property
+    def s2(self) -> bool:
+        return self.switches[1].state
+
+    def volts(self) -> tuple[float, float]:
+        return self.switches[0].volts, self.switches[1].volts
+
+    def beams_mm(self) -> list[Beam]:
+        """For each sensor: its beam (the hit point, or the switch distance if nothing is near) and its state."""
+        out = []
+        for sw, adr, site in zip(self.switches, self._sensor_adr, self._site_ids):
+            start = self.data.site_xpos[site] * MM_PER_M
+            direction = self.data.site_xmat[site].reshape(3, 3)[:, 2]  # the site's z axis looks down
+            dist = float(self.data.sensordata[adr]) * MM_PER_M
+            length = dist if 0.0 <= dist <= BEAM_DRAW_RANGE_FRAC * self.tool.sr_mm else sw.switch_mm
+            out.append(Beam(start, start + direction * length, sw.state))
+        return out
+
+    def part_height_below_mm(self, x_mm: float, y_mm: float, z_mm: float) -> float | None:
+        """The part's surface height [mm] straight below (x, y), by a ray from above both z and the part's
+        top onto the part alone (it has no collision: its convex hull would be wrong); None off the part."""
+        top = max(z_mm, self.top_mm) / MM_PER_M + 0.05
+        pnt = np.array([x_mm / MM_PER_M, y_mm / MM_PER_M, top])
+        dist = mujoco.mj_ray(self.model, self.data, pnt, np.array([0.0, 0.0, -1.0]), self._part_only, 1, -1,
+                             self._hit_geom)
+        if dist < 0:
+            return None
+        return (top - dist) * MM_PER_M
+
+    # --- the line --------------------------------------------------------------------------------
+
+    def trace(self, x_mm: float, y_mm: float, z_mm: float) -> Trace:
+        """What a TCP at (x, y, z) traces: s along the line, z_i = z - SR (sensor 1 switches on when the
+        surface is SR below its face, the TCP), the true height w_i under it and eps_i = w_i - z_i."""
+        s = float(np.dot(np.array([x_mm, y_mm]) - np.array(self.start_xy), self._direction))
+        surface = z_mm - self.tool.sr_mm
+        truth = float(self.workpiece.height_mm(x_mm, y_mm))
+        return Trace(s, surface, truth, truth - surface)
+
+    def truth_along_path_mm(self, s_mm: np.ndarray) -> np.ndarray:
+        """The true surface height [mm] at distances s_mm along the line (for judging and plots)."""
+        s_mm = np.asarray(s_mm, dtype=float)
+        x = self.start_xy[0] + s_mm * self._direction[0]
+        y = self.start_xy[1] + s_mm * self._direction[1]
+        return self.workpiece.height_mm(x, y)
