@@ -28,7 +28,11 @@ from sim.path import Knot, PlaybackDocument, Pose
 from sim.rig import Rig, engine_faults
 from sim.robot import qpos_from_joints
 
-PLAYBACK_MODES = ("joint", "linear")
+# How playback moves between knots, with one line each (the API, the CLI and the page list these).
+PLAYBACK_MODES: dict[str, str] = {
+    "joint": "cubic joint-space segments between the knots (V+ MOVE)",
+    "linear": "straight lines between the knots (V+ MOVES)",
+}
 APPRO_MM = 50.0
 
 
@@ -92,7 +96,7 @@ class PlaybackSession(RigEngine):
                  speed_pct: float = 100.0, on_frame: Callable[["PlaybackSession"], None] | None = None,
                  physics: PhysicsConfig = PhysicsConfig(), config: TeachConfig | None = None):
         if mode not in PLAYBACK_MODES:
-            raise PlaybackError(f"mode must be one of {PLAYBACK_MODES}, not {mode!r}")
+            raise PlaybackError(f"mode must be one of {tuple(PLAYBACK_MODES)}, not {mode!r}")
         if not 1.0 <= float(speed_pct) <= 100.0:
             raise PlaybackError(f"speed_pct {speed_pct!r} out of range; allowed 1 to 100")
         if not doc.get("knots"):

@@ -11,8 +11,11 @@ from __future__ import annotations
 from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
-from pydantic import BaseModel
 
+from app.auth.accounts import AccountError, AccountExists, AccountNotFound, LocalModeHasNoAccounts
+from app.auth.passwords import PasswordRefused
+from app.auth.roles import Forbidden, NotLoggedIn
+from app.hardening.ratelimit import RateLimited
 from app.parts.library import WorkpieceDeleted, WorkpieceLocked, WorkpieceNotFound
 from app.sessions.manager import CapReached, InvalidTransition, SessionError, SessionNotFound
 from app.sessions.playback_runs import PlaybackRefused
@@ -42,12 +45,6 @@ class RequestInvalid(ValueError):
     """The request's form, fields or query do not say what the route needs; the message says which."""
 
 
-class ErrorOut(BaseModel):
-    """Every refusal: one sentence saying what is wrong and how to fix it."""
-
-    detail: str
-
-
 # error class -> HTTP status
 STATUS: dict[type[Exception], int] = {
     # the engine
@@ -70,6 +67,15 @@ STATUS: dict[type[Exception], int] = {
     WorkpieceNotFound: 404,
     WorkpieceDeleted: 410,
     WorkpieceLocked: 409,
+    # who is calling
+    NotLoggedIn: 401,
+    Forbidden: 403,
+    AccountError: 422,
+    AccountExists: 409,
+    AccountNotFound: 404,
+    LocalModeHasNoAccounts: 409,
+    PasswordRefused: 422,
+    RateLimited: 429,
     # the request's shape
     BodyTooLarge: 413,
     MediaTypeUnsupported: 415,
@@ -92,7 +98,8 @@ async def _answer(_: Request, exc: Exception) -> JSONResponse:
     details = getattr(exc, "details", None)
     if callable(details):  # e.g. the unit a refused size suggests, for the page's one-click retry
         body.update(details())
-    return JSONResponse(body, status_code=status_of(exc))
+    # 401's WWW-Authenticate, 429's Retry-After
+    return JSONResponse(body, status_code=status_of(exc), headers=getattr(exc, "headers", None))
 
 
 async def _validation_error(_: Request, exc: RequestValidationError) -> JSONResponse:

@@ -4,18 +4,21 @@ from __future__ import annotations
 
 from typing import Annotated, Any, Literal
 
-from fastapi import APIRouter, Query, Request, Response
+from fastapi import APIRouter, Depends, Query, Request, Response
 from pydantic import BaseModel, ConfigDict, Field
 from starlette.concurrency import run_in_threadpool
 
 from app.api.deps import ManagerDep as Manager
 from app.api.deps import StoreDep
 from app.api.errors import BodyTooLarge
+from app.api.responses import RESPONSE, ProgramDetail, ProgramPage, ProgramSummary, SessionDetail, download
+from app.auth.roles import NOT_FOUND, Principal, require_role
 from app.sessions.manager import InvalidTransition, json_safe
 from app.sessions.playback_runs import start_playback
 from app.store.database import Program
 from app.store.documents import MAX_DOCUMENT_BYTES, DocumentError, check_document, clean_name, default_name, parse_document
-from app.store.downloads import FORMATS, content_disposition, render
+from app.store.downloads import EXPORT_FORMATS, content_disposition, render
+from sim.playback import PLAYBACK_MODES
 
 router = APIRouter(prefix="/programs", tags=["programs"])
 
@@ -41,8 +44,21 @@ class PlaybackIn(BaseModel):
 
     model_config = _STRICT
     speed: float = Field(1.0, ge=0, le=1000, description="real-time factor of the view; 0 = as fast as possible")
-    mode: Literal["joint", "linear"] = Field("joint", description="joint: cubic joint segments (MOVE); linear: straight lines (MOVES)")
+    mode: Literal[tuple(PLAYBACK_MODES)] = Field(
+        "joint", description="; ".join(f"{name}: {summary}" for name, summary in PLAYBACK_MODES.items()))
     speed_pct: float = Field(100.0, ge=1, le=100, description="the arm's programmed speed, like V+ SPEED [% of the joint maxima]")
+
+
+Operator = Annotated[Principal, Depends(require_role("operator"))]
+
+
+def program_owner(conn) -> str | None | object:
+    """The owner id of the program in the path (NOT_FOUND if there is none: the route answers 404)."""
+    exists, owner = conn.app.state.store.owner_of(conn.path_params.get("program_id", ""))
+    return owner if exists else NOT_FOUND
+
+
+OwnerOnly = [Depends(require_role("operator", owner_of=program_owner))]
 
 
 def _detail(program: Program) -> dict[str, Any]:
@@ -51,8 +67,8 @@ def _detail(program: Program) -> dict[str, Any]:
             "metrics": doc.get("metrics"), "knots": doc["knots"]}
 
 
-@router.post("", status_code=201)
-def save(body: SaveIn, store: StoreDep, manager: Manager) -> dict[str, Any]:
+@router.post("", status_code=201, response_model=ProgramDetail, **RESPONSE)
+def save(who: Operator, body: SaveIn, store: StoreDep, manager: Manager) -> dict[str, Any]:
     """Keep a finished teaching session (state "done", or "failed" with a partial document) as a program."""
     session = manager.get(body.session_id)  # SessionNotFound → 404
     if session.kind != "teach":
@@ -68,7 +84,7 @@ def save(body: SaveIn, store: StoreDep, manager: Manager) -> dict[str, Any]:
     except DocumentError as exc:  # e.g. a run that recorded no knot
         raise InvalidTransition(f"session {session.id!r} has no program to save: {exc}") from None
     name = clean_name(body.name, "name") if body.name is not None and body.name.strip() else default_name(doc)
-    return _detail(store.add(name, doc, session_id=session.id))
+    return _detail(store.add(name, doc, session_id=session.id, owner_id=who.user_id))
 
 
 # The body is read by hand (see below), so tell OpenAPI what it is.
@@ -76,8 +92,8 @@ _DOCUMENT_BODY = {"requestBody": {"required": True, "description": "a path docum
                                   "content": {"application/json": {"schema": {"type": "object"}}}}}
 
 
-@router.post("/import", status_code=201, openapi_extra=_DOCUMENT_BODY)
-async def import_document(request: Request, store: StoreDep,
+@router.post("/import", status_code=201, openapi_extra=_DOCUMENT_BODY, response_model=ProgramDetail, **RESPONSE)
+async def import_document(who: Operator, request: Request, store: StoreDep,
                           name: Annotated[str | None, Query(description="program name; empty = part and knot count")] = None
                           ) -> dict[str, Any]:
     """Store a path document sent as the JSON body (as downloaded, or from `contour-teach teach --out`)."""
@@ -95,11 +111,11 @@ async def import_document(request: Request, store: StoreDep,
     doc = parse_document(b"".join(chunks))
     label = clean_name(name, "name") if name is not None and name.strip() else default_name(doc)
     # The store is synchronous (a short transaction); keep the event loop free while it runs.
-    program = await run_in_threadpool(store.add, label, doc, None)
+    program = await run_in_threadpool(store.add, label, doc, None, who.user_id)
     return _detail(program)
 
 
-@router.get("")
+@router.get("", dependencies=[Depends(require_role("viewer"))], response_model=ProgramPage, **RESPONSE)
 def list_programs(store: StoreDep, offset: Annotated[int, Query(ge=0, le=10**9)] = 0,
                   limit: Annotated[int, Query(ge=1, le=MAX_PAGE)] = 50) -> dict[str, Any]:
     """Newest first, without knots: {"items", "total", "offset", "limit"}."""
@@ -107,25 +123,28 @@ def list_programs(store: StoreDep, offset: Annotated[int, Query(ge=0, le=10**9)]
     return {"items": [p.summary() for p in rows], "total": total, "offset": offset, "limit": limit}
 
 
-@router.get("/{program_id}")
+@router.get("/{program_id}", dependencies=[Depends(require_role("viewer"))], response_model=ProgramDetail, **RESPONSE)
 def get_program(program_id: str, store: StoreDep) -> dict[str, Any]:
     return _detail(store.get(program_id))
 
 
-@router.patch("/{program_id}")
+@router.patch("/{program_id}", dependencies=OwnerOnly, response_model=ProgramSummary, **RESPONSE)
 def rename(program_id: str, body: RenameIn, store: StoreDep) -> dict[str, Any]:
     return store.rename(program_id, clean_name(body.name, "name")).summary()
 
 
-@router.delete("/{program_id}", status_code=204)
+@router.delete("/{program_id}", status_code=204, dependencies=OwnerOnly)
 def delete(program_id: str, store: StoreDep) -> Response:
     store.delete(program_id)
     return Response(status_code=204)
 
 
-@router.get("/{program_id}/export")
+@router.get("/{program_id}/export", dependencies=[Depends(require_role("viewer"))], response_class=Response,
+            responses=download({f.media_type.split(";")[0]: "; ".join(
+                g.summary for g in EXPORT_FORMATS.values() if g.media_type == f.media_type) for f in EXPORT_FORMATS.values()}))
 def export(program_id: str, store: StoreDep,
-           format: Annotated[Literal["json", "csv", "vplus"], Query(description=" | ".join(FORMATS))] = "json") -> Response:
+           format: Annotated[Literal[tuple(EXPORT_FORMATS)], Query(description="; ".join(
+               f"{f.name}: {f.summary}" for f in EXPORT_FORMATS.values()))] = "json") -> Response:
     """The program as a download: the path document, one CSV row per knot, or a V+ program."""
     program = store.get(program_id)
     download = render(program.document, format, program.name)
@@ -133,7 +152,7 @@ def export(program_id: str, store: StoreDep,
                     headers={"Content-Disposition": content_disposition(download.filename)})
 
 
-@router.post("/{program_id}/playback", status_code=201)
+@router.post("/{program_id}/playback", status_code=201, dependencies=[Depends(require_role("operator"))], response_model=SessionDetail, **RESPONSE)
 def playback(program_id: str, store: StoreDep, manager: Manager, body: PlaybackIn | None = None) -> dict[str, Any]:
     """Replay the program on the simulated arm: a session of kind "playback", watched at /api/sessions/{id}."""
     body = body or PlaybackIn()
