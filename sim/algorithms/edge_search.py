@@ -15,6 +15,12 @@ class EdgeSearch:
     search starts near the answer. Sensor 2 guards the descent: with S2 on and S1 off (the part rises
     ahead, within SR - SDD of the leading sensor) the tool does not search lower, and records the
     knot where it is, as Table 1 would. Costs several moves per knot instead of one.
+
+    Over a hole it passes at its height: a station where sensor 1 finds no surface within its search
+    while sensor 2, DX ahead, already sees the part again (a gap narrower than DX: a hole, a groove,
+    a slot) is recorded unmeasured at the height of the last measured knot, so the path does not dip
+    into a gap the face could not enter. Only where sensor 2 sees the part fall away too (a drop, a
+    pocket wider than DX) does the tool go down to follow it.
     """
 
     summary = "beyond the paper: searches sensor 1's switching height at every Table-1 station (~4x the moves)"
@@ -26,6 +32,7 @@ class EdgeSearch:
         self.max_probes = max_probes
         self._z = 0.0  # TCP height relative to where the follow phase began [mm]
         self._knot_z: list[float] = []  # heights of the recorded knots, same reference
+        self._measured_z: float | None = None  # height of the last knot where S1 was found on
         self._need_forward = True
         self._new_station()
 
@@ -68,7 +75,7 @@ class EdgeSearch:
         too_deep = self._lo is None and self._station_z - self._z >= 2 * step_mm - 1e-9
         if (bracketed and self._hi - self._lo <= self.tol_mm) or self._probes > self.max_probes \
                 or (s2 and self._lo is None) or too_deep:
-            return self._finish(step_mm)
+            return self._finish(step_mm, s2)
         if not bracketed:
             grow = self.tol_mm * 4 if self._delta == 0.0 else self._delta * 2
             self._delta = min(grow, step_mm)
@@ -77,9 +84,17 @@ class EdgeSearch:
             return self._probe(0.0, -self._delta if self._lo is None else self._delta)
         return self._probe(0.0, 0.5 * (self._lo + self._hi) - self._z)
 
-    def _finish(self, step_mm: float) -> Move:
-        """Go back to the highest ON height found (if not there) and record the knot."""
-        target = self._lo if self._lo is not None else self._z
+    def _finish(self, step_mm: float, s2: bool) -> Move:
+        """Go back to the highest ON height found (if not there) and record the knot.
+
+        With none found and sensor 2 on, the part is back within reach DX ahead: a gap, passed over
+        at the last measured height (see the class docstring)."""
+        if self._lo is not None:
+            target = self._measured_z = self._lo
+        elif s2 and self._measured_z is not None:
+            target = max(self._z, self._measured_z)
+        else:
+            target = self._z
         up = target - self._z
         self._z = target
         prev = self._knot_z[-1] if self._knot_z else target
