@@ -213,6 +213,8 @@ function renderResults(d) {
   $("follow-std").textContent = fmt(f.std_mm);
   $("follow-max").textContent = fmt(f.max_abs_mm);
   $("follow-span").textContent = fmt(f.span_mm, 1);
+  $("metric-measured-n").textContent = m.measured_n ?? "—";
+  $("metric-measured-rms").textContent = fmt(m.measured_rms_mm, 3);
   drawPlots(d);
 }
 
@@ -223,21 +225,28 @@ function drawPlots(d) {
   const knots = d.knots || [];
   const ks = knots.map((k) => k.s_mm);
   const traced = knots.map((k) => k.surface_z_mm);
+  // Knots where sensor 1's switching height was not found (over a hole, past a drop) ringed; Table 1
+  // measures none by that rule, so a run without a single measured knot is drawn as the paper's.
+  const anyMeasured = knots.some((k) => k.measured === true);
+  const unmeasured = knots.map((k) => (anyMeasured && k.measured === false ? k.surface_z_mm : null));
   const errs = knots.map((k) => k.error_mm);
   const truth = d.true_contour_mm || { s_mm: [], z_mm: [] };
   const axes = (ylabel) => [
     { label: "s along the path [mm]" },
     { label: ylabel },
   ];
-  const joined = uPlot.join([[truth.s_mm, truth.z_mm], [ks, traced]]);
+  const joined = uPlot.join([[truth.s_mm, truth.z_mm], [ks, traced, unmeasured]]);
   plots.push(new uPlot({
     width, height: 280, scales: { x: { time: false } }, axes: axes("height [mm]"),
     series: [
       {},
       { label: "true geometry w", stroke: "#2f6fed", width: 2, spanGaps: true, points: { show: false } },
       { label: "traced z", stroke: "#f07c00", width: 1.5, spanGaps: true, points: { show: true, size: 6, fill: "#f07c00" } },
+      { label: "unmeasured", stroke: "#555555", width: 0, spanGaps: false,
+        points: { show: true, size: 10, width: 2, fill: "#ffffff", stroke: "#555555" } },
     ],
   }, joined, $("plot-contour")));
+  $("plot-contour").dataset.unmeasured = String(unmeasured.filter((v) => v !== null).length);
   plots.push(new uPlot({
     width, height: 280, scales: { x: { time: false } }, axes: axes("ε [mm]"),
     series: [

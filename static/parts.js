@@ -1,4 +1,4 @@
-// Contour Teach parts: upload (with progress), the list of parts, preview in the viewer, and the line picked by two clicks.
+// Contour Teach parts: upload (with progress), the list of parts, placing or turning a part (and the warnings' one-click offers), preview in the viewer, and the line picked by two clicks.
 "use strict";
 
 let pickWanted = 0;      // clicks still to take from the viewer (2 = start, 1 = end)
@@ -73,6 +73,72 @@ function onPartChanged() {
   renderParts();
   updatePlaceholders();
   preview();
+  showPlacing(w);
+}
+
+// --- placing a stored upload again (units, up axis, centre, turn) -----------------------------------
+
+async function showPlacing(w) {
+  const box = $("place-box");
+  if (!w || w.kind !== "upload") {
+    box.hidden = true;
+    renderOffers(null);
+    return;
+  }
+  try {
+    fillPlacing(await api("GET", `/api/workpieces/${w.id}`));
+  } catch (e) {
+    showError(e.message);
+  }
+}
+
+function fillPlacing(d) {
+  if (d.id !== $("workpiece_id").value) return;
+  $("place-box").hidden = false;
+  $("place-units").value = d.units;
+  $("place-up_axis").value = d.up_axis;
+  $("place-x_mm").value = d.placement.x_mm;
+  $("place-y_mm").value = d.placement.y_mm;
+  $("place-yaw_deg").value = d.placement.yaw_deg;
+  const [lo, hi] = d.bounds_mm;
+  const warn = d.warnings.length ? ` Warnings: ${d.warnings.join("; ")}.` : "";
+  $("place-status").textContent = `${d.name}: ${size(d)} as placed (${d.units}, ${d.up_axis} up), top at ` +
+    `${hi[2].toFixed(1)} mm.${warn}`;
+  renderOffers(d);
+}
+
+// One button per change the part's warnings suggest (read it in inches, lay it flat, move it into reach).
+function renderOffers(d) {
+  const box = $("upload-offers");
+  box.replaceChildren(...(d ? d.offers : []).map((o) => {
+    const b = document.createElement("button");
+    b.type = "button";
+    b.textContent = o.label;
+    b.dataset.change = JSON.stringify(o.change);
+    b.onclick = () => placeAgain(d.id, o.change);
+    return b;
+  }));
+}
+
+async function placeAgain(id, change) {
+  showError("");
+  try {
+    const d = await api("PATCH", `/api/workpieces/${id}`, change);
+    await loadParts(id);
+    onPartChanged();
+    $("upload-status").textContent = `Placed ${d.name} again: ${size(d)}.`;
+  } catch (e) {
+    showError(e.message);
+  }
+}
+
+function placeFromForm() {
+  const change = { units: $("place-units").value, up_axis: $("place-up_axis").value };
+  for (const f of ["x_mm", "y_mm", "yaw_deg"]) {
+    const v = $(`place-${f}`).value;
+    if (v !== "") change[f] = Number(v);
+  }
+  placeAgain($("workpiece_id").value, change);
 }
 
 async function removePart(w) {
@@ -127,12 +193,14 @@ function upload() {
   const name = $("upload-name").value.trim();
   if (name) form.append("name", name);
   form.append("units", $("upload-units").value);
+  form.append("up_axis", $("upload-up_axis").value);
   ["x_mm", "y_mm", "yaw_deg"].forEach((f) => form.append(f, $(`upload-${f}`).value));
   const bar = $("upload-progress"), status = $("upload-status");
   bar.hidden = false;
   bar.value = 0;
   status.textContent = `Uploading ${file.name} (${(file.size / 1e6).toFixed(1)} MB)…`;
   $("btn-upload").disabled = true;
+  renderOffers(null);
   // XMLHttpRequest, not fetch: only it reports upload progress.
   const xhr = new XMLHttpRequest();
   xhr.open("POST", "/api/workpieces");
@@ -154,6 +222,7 @@ function upload() {
       status.textContent = "";
       const detail = data && typeof data.detail === "string" ? data.detail : xhr.statusText;
       showError(`Upload refused — ${describeStatus(xhr.status)}: ${detail}`);
+      if (data && data.suggested_units) offerRetry(data);
       return;
     }
     const warn = data.warnings && data.warnings.length ? ` Warnings: ${data.warnings.join("; ")}.` : "";
@@ -166,6 +235,19 @@ function upload() {
     }
   };
   xhr.send(form);
+}
+
+// A size refused in the units given but fine in others: send the same file again in those, one click.
+function offerRetry(data) {
+  const b = document.createElement("button");
+  b.type = "button";
+  const dims = data.suggested_extents_mm.map((v) => Number(v.toPrecision(4))).join(" × ");
+  b.textContent = `Upload it again in ${data.suggested_units} (${dims} mm)`;
+  b.onclick = () => {
+    $("upload-units").value = data.suggested_units;
+    upload();
+  };
+  $("upload-offers").replaceChildren(b);
 }
 
 // --- picking the line in the viewer -------------------------------------------------------------
@@ -229,6 +311,7 @@ async function pollPicks() {
 
 function initParts() {
   $("btn-upload").onclick = upload;
+  $("btn-place").onclick = placeFromForm;
   $("btn-pick").onclick = startPicking;
   $("workpiece_id").addEventListener("change", onPartChanged);
   ["start_x_mm", "start_y_mm", "end_x_mm", "end_y_mm"].forEach((id) => $(id).addEventListener("input", previewSoon));

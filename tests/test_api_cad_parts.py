@@ -30,6 +30,7 @@ def test_inch_part_uploaded_as_mm_warns_then_takes_inches_in_place(client, data_
     assert toy["units"] == "mm" and toy["unit_suggestion"]["units"] == "in"
     np.testing.assert_allclose(toy["unit_suggestion"]["extents_mm"], sample.extents_mm, rtol=1e-6)
     assert any("inches" in w and "units=in" in w and "127 x 63.5 x 34.92 mm" in w for w in toy["warnings"])
+    assert toy["offers"] == [{"label": "Read it in inches (127 × 63.5 × 34.92 mm)", "change": {"units": "in"}}]
 
     files = stored_files(data_dir)
     r = client.patch(f"/api/workpieces/{toy['id']}", json={"units": "in"})
@@ -74,10 +75,12 @@ def test_y_up_tray_stands_too_tall_then_lies_flat_by_auto(client):
     (tall,) = [w for w in wall["warnings"] if "tall" in w]
     assert f"{over:.1f} mm over" in tall and "up_axis=auto makes it 16.0 mm tall" in tall
 
-    r = client.patch(f"/api/workpieces/{wall['id']}", json={"up_axis": "auto"})
+    (offer,) = wall["offers"]
+    assert offer["change"] == {"up_axis": "auto"} and "16.0 mm tall" in offer["label"]
+    r = client.patch(f"/api/workpieces/{wall['id']}", json=offer["change"])
     assert r.status_code == 200, r.text
     flat = r.json()
-    assert flat["up_axis"] == "y" and flat["warnings"] == []
+    assert flat["up_axis"] == "y" and flat["warnings"] == [] and flat["offers"] == []
     np.testing.assert_allclose(extents(flat), sample.extents_mm, atol=1e-3)  # 240 x 220 x 16, floor down
     # the drain hole is in the middle of the floor, 4 mm thick, and the rim stands 16 mm
     assert flat["length_mm"] == pytest.approx(240.0, abs=1e-3)
@@ -103,7 +106,9 @@ def test_part_partly_out_of_reach_is_kept_with_a_centre_that_fits(client):
     assert f"{far - 600:.1f} mm beyond" in reach
     fix = body["suggested_placement"]
     assert fix is not None and fix["x_mm"] < 400 and fix["y_mm"] == 0.0
-    r = client.patch(f"/api/workpieces/{body['id']}", json=fix)
+    (offer,) = body["offers"]
+    assert offer["change"] == {"x_mm": fix["x_mm"], "y_mm": fix["y_mm"]}
+    r = client.patch(f"/api/workpieces/{body['id']}", json=offer["change"])
     assert r.status_code == 200, r.text
     assert r.json()["warnings"] == [] and r.json()["suggested_placement"] is None
     assert r.json()["placement"]["x_mm"] == fix["x_mm"]

@@ -24,7 +24,8 @@ from sim.parts.mesh_formats import FILE_TYPES
 from sim.parts.mesh_loading import load_user_mesh
 from sim.parts.orientation import UP_AXIS_CHOICES, check_up_axis
 from sim.parts.reach import fitting_centre, reach_problem
-from sim.parts.units import UNITS_TO_MM, check_units
+from sim.parts.height_limit import height_problem
+from sim.parts.units import UNIT_NAMES, UNITS_TO_MM, check_units
 from app.parts.library import stored_frame
 
 router = APIRouter(prefix="/workpieces", tags=["workpieces"])
@@ -97,7 +98,27 @@ def _detail(request: Request, wp: Any) -> dict[str, Any]:
             # a centre that puts the whole footprint in reach, for the page's one-click re-place
             out["suggested_placement"] = None if centre is None else {
                 "x_mm": round(centre[0], 1), "y_mm": round(centre[1], 1), "yaw_deg": wp.placement.yaw_deg}
+        out["offers"] = _offers(out, wp, record)
+    else:
+        out["offers"] = []
     return out
+
+
+def _offers(detail: dict[str, Any], wp: Any, record: dict[str, Any]) -> list[dict[str, Any]]:
+    """The changes the warnings suggest, each a PATCH body with a label: what the page offers in one click."""
+    offers = []
+    s = detail["unit_suggestion"]
+    if s is not None:
+        dims = " × ".join(f"{v:.4g}" for v in s["extents_mm"])
+        offers.append({"label": f"Read it in {UNIT_NAMES[s['units']]} ({dims} mm)", "change": {"units": s["units"]}})
+    flat = record.get("flat_height_mm")
+    if flat is not None and height_problem(wp.top_mm) is not None and flat < wp.top_mm - 1e-6:
+        offers.append({"label": f"Lay it flat (up axis auto: {flat:.1f} mm tall)", "change": {"up_axis": "auto"}})
+    fix = detail["suggested_placement"]
+    if fix is not None:
+        offers.append({"label": f"Move it into reach (centre x {fix['x_mm']:.1f}, y {fix['y_mm']:.1f} mm)",
+                       "change": {"x_mm": fix["x_mm"], "y_mm": fix["y_mm"]}})
+    return offers
 
 
 def _find(request: Request, workpiece_id: str) -> Any:

@@ -189,6 +189,8 @@ def _placing(workpiece: Workpiece, loaded: LoadedMesh, placement: Placement) -> 
         "frame": {"units": loaded.units, "up_axis": loaded.up_axis},
         "placement": {"x_mm": placement.x_mm, "y_mm": placement.y_mm, "yaw_deg": placement.yaw_deg},
         "warnings": [*loaded.warnings, *fit_warnings(workpiece, loaded)],
+        # laid on its largest side (what up_axis=auto picks) the part is its smallest extent tall
+        "flat_height_mm": float(min(loaded.extents_mm)),
         "unit_suggestion": None if suggestion is None else {
             "units": suggestion.units, "extents_mm": [float(v) for v in suggestion.extents_mm]},
     }
