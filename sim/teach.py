@@ -26,6 +26,7 @@ from sim.robot import GROUP_WORKPIECE, SENSOR_SITES, build_scene, home_data
 from sim.sensors import ProximitySwitch
 from sim.transforms import compose, drive_transform, pose_of, rot_z, t4, tool_transform, trans, travel_drive, \
     workobject_frame
+from sim.parts.height_limit import tcp_top_mm
 from sim.parts.workpieces import Workpiece, make_builtin
 from sim.errors import TeachFault  # noqa: F401 (re-exported: raised here, imported from here)
 from sim.path import PATH_FORMAT, Knot, PathDocument, Pose, segment_slope  # noqa: F401 (PATH_FORMAT re-exported)
@@ -53,8 +54,10 @@ class TeachSession:
         self.start_xy, self.yaw_deg = self.workpiece.line_of(path.start_mm, path.yaw_deg)
         self.step_mm = config.step_mm
         self._top_mm = self.workpiece.top_mm  # cached: trimesh re-hashes the mesh on every bounds call
+        # 20 mm above where sensor 1 would switch on the top, but no higher than the TCP gets (quill
+        # up): a part up to highest_surface_mm tall is taught from the default approach too
         self.approach_z_mm = (path.approach_height_mm if path.approach_height_mm is not None
-                              else self._top_mm + tool.sr_mm + 20.0)
+                              else min(self._top_mm + tool.sr_mm + 20.0, tcp_top_mm(COBRA_S600, tool)))
         self.c_wo = workobject_frame(self.start_xy, self.yaw_deg)
         self.tool_t = tool_transform(tool.length_mm)
         self.p = trans(path.margin_mm, 0.0, self.approach_z_mm)  # P(0), the TCP in the path frame

@@ -63,3 +63,21 @@ def test_beyond_reach_by_the_right_amount():
 def test_footprint_too_big_for_the_ring_says_so():
     bounds = [[-300, -300, 0], [300, 300, 30]]
     assert fitting_centre(bounds) is None and "too big" in reach_problem(bounds)
+
+
+def test_a_part_just_under_the_limit_is_taught_from_the_default_approach():
+    """The default approach (top + SR + 20 mm) is kept below the TCP's top, so a part the warning passes runs."""
+    import trimesh
+
+    from sim.config import TeachConfig
+    from sim.parts.mesh_loading import load_user_mesh
+    from sim.parts.user_workpiece import fit_warnings, workpiece_from_mesh
+    from sim.teach import TeachSession
+
+    height = highest_surface_mm() - 0.5
+    loaded = load_user_mesh(trimesh.creation.box(extents=[40, 40, height]).export(file_type="stl"), "stl")
+    wp = workpiece_from_mesh(loaded, Placement(), workpiece_id="tall", name="tall box")
+    assert fit_warnings(wp, loaded) == []
+    doc = TeachSession(TeachConfig.from_dict({"workpiece_id": "tall", "path": {"length_mm": 40}}), workpiece=wp).run()
+    assert doc["fault"] is None and len(doc["knots"]) > 10
+    assert doc["knots"][0]["surface_z_mm"] == pytest.approx(height, abs=doc["params"]["tool"]["sdd_mm"])
