@@ -8,9 +8,22 @@ import pytest
 
 from sim.parts.cad_samples import SAMPLES
 from tests.e2e.test_page import base_url, browser  # noqa: F401  (pytest fixtures)
-from tests.e2e.test_upload_page import open_page, pages  # noqa: F401  (pages is a fixture)
+from tests.e2e.test_upload_page import pages  # noqa: F401  (a fixture)
 
 pytestmark = pytest.mark.browser
+
+
+def open_page(base_url, browser, problems, pages):
+    """The page without its 3D viewer: these tests read the form, the part list and the API, and the
+    viewer's software WebGL (its own tests cover it) starves the page's thread on a loaded 2-core box."""
+    page = browser.new_page(viewport={"width": 1400, "height": 1100})
+    pages.append(page)
+    page.route("**/viser/**", lambda route: route.abort())
+    page.on("pageerror", lambda e: problems.append(f"page error: {e}"))
+    page.on("response", lambda r: problems.append(f"{r.status} {r.url}") if r.status >= 400 else None)
+    page.goto(base_url + "/")
+    page.wait_for_selector("body[data-parts='1']")
+    return page
 
 
 def send(page, key: str) -> None:
@@ -25,8 +38,15 @@ def send(page, key: str) -> None:
 
 def uploaded(page, key: str) -> str:
     send(page, key)
+    return chosen(page, key)
+
+
+def chosen(page, key: str) -> str:
+    """The id of the uploaded part `key` once the page has listed and chosen it."""
     page.wait_for_function("document.querySelector('#upload-status').textContent.startsWith('Uploaded')",
                            timeout=20_000)
+    page.wait_for_function(f"document.querySelector('#workpiece_id').selectedOptions[0]?.textContent"
+                           f".startsWith('{key} ')", timeout=20_000)
     return page.input_value("#workpiece_id")
 
 
@@ -67,7 +87,7 @@ def test_y_up_tray_is_too_tall_then_laid_flat(base_url, browser, pages):
     page.locator("#upload-offers button", has_text="Lay it flat").click()
     wait_dims(page, wid, "240×220×16 mm")
     page.wait_for_function("document.querySelector('#place-up_axis').value === 'y'")
-    assert "top at 16.0 mm" in page.inner_text("#place-status")
+    page.wait_for_function("document.querySelector('#place-status').textContent.includes('top at 16.0 mm')")
     assert not problems, problems
 
 
@@ -80,9 +100,7 @@ def test_metre_part_refused_in_mm_is_sent_again_in_metres(base_url, browser, pag
     retry = page.locator("#upload-offers button", has_text="Upload it again in m")
     assert "140 × 140 × 25 mm" in retry.inner_text()
     retry.click()
-    page.wait_for_function("document.querySelector('#upload-status').textContent.startsWith('Uploaded')",
-                           timeout=20_000)
-    wait_dims(page, page.input_value("#workpiece_id"), "140×140×25 mm")
+    wait_dims(page, chosen(page, "octagon_pocket_m"), "140×140×25 mm")
     assert problems == [f"422 {base_url}/api/workpieces"]  # the refused first try, and nothing else
 
 
