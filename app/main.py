@@ -11,8 +11,12 @@ from typing import Any
 from fastapi import FastAPI
 from fastapi.staticfiles import StaticFiles
 
-from app.api import errors, health, programs, sessions, workpieces
+from app.api import auth, errors, health, meta, programs, sessions, users, workpieces
 from app.api import viewer as viewer_api
+from app.auth.accounts import Accounts
+from app.auth.bootstrap import first_admin, refuse_open_without_accounts
+from app.auth.roles import audit_routes
+from app.hardening.ratelimit import RateLimiter
 from app.sessions.manager import SessionManager
 from app.settings import Settings
 from app.store.database import Store
@@ -49,6 +53,10 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         cfg.data_dir.mkdir(parents=True, exist_ok=True)
         app.state.settings = cfg
         app.state.store = Store.open(cfg.data_dir, cfg.database_url)
+        app.state.accounts = Accounts(app.state.store, session_hours=cfg.session_hours)
+        first_admin(cfg, app.state.accounts)
+        refuse_open_without_accounts(cfg, app.state.accounts)
+        app.state.login_limiter = RateLimiter(cfg.login_attempts_per_minute, window_s=60.0)
         app.state.workpieces = _catalogue()
         # Uploaded parts survive restarts: rebuilt from <data_dir>/workpieces before the first request.
         app.state.library = WorkpieceLibrary(cfg.data_dir)
@@ -82,7 +90,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     )
 
     errors.install(app)
-    for router in (health.router, sessions.router, workpieces.router):
+    for router in (health.router, auth.router, users.router, meta.router, sessions.router, workpieces.router):
         app.include_router(router, prefix="/api")
     app.include_router(programs.router, prefix="/api")
     app.include_router(viewer_api.router, prefix="/api")
@@ -90,6 +98,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     from app.viewer.proxy import router as viewer_router
 
     app.include_router(viewer_router)
+    audit_routes(app)  # every route declares its role (app/auth/roles.py), or the app does not build
     # Last: a mount at "/" would otherwise shadow /api and /viser.
     app.mount("/", StaticFiles(directory=STATIC_DIR, html=True), name="static")
     return app
