@@ -113,6 +113,7 @@ def test_turn_a_part_and_teach_across_its_holes(base_url, browser, pages):
     page.fill("#place-yaw_deg", "90")
     page.click("#btn-place")
     wait_dims(page, wid, "60×160×8 mm")
+    page.wait_for_function("document.querySelector('#place-yaw_deg').value === '90'")  # the form shows it placed
     page.fill("#place-yaw_deg", "0")
     page.click("#btn-place")
     wait_dims(page, wid, "160×60×8 mm")
