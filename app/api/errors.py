@@ -11,11 +11,12 @@ from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 
 from app.sessions.manager import SessionError
-from sim.errors import ConfigError, MeshError, MeshFormatUnsupported, MeshInvalid, MeshTooLarge
+from sim.errors import ConfigError, MeshError, MeshFormatUnsupported, MeshInvalid, MeshTooLarge, VplusError
 
 # error class -> HTTP status. A new error kind gets one row here.
 STATUS: dict[type[Exception], int] = {
     ConfigError: 422,
+    VplusError: 422,  # str() names the line and why
     MeshError: 422,
     MeshInvalid: 422,
     MeshFormatUnsupported: 415,

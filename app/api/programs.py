@@ -13,6 +13,7 @@ from app.store.downloads import FORMATS, content_disposition, render
 from app.sessions.playback_runs import PlaybackRefused, start_playback
 from app.sessions.manager import SessionManager, json_safe
 from app.store.database import Program, ProgramNotFound, Store
+from sim.exports.vplus.importer import document_from_vplus, looks_like_vplus
 
 router = APIRouter(prefix="/programs", tags=["programs"])
 
@@ -97,15 +98,22 @@ def save(body: SaveIn, store: StoreDep, manager: Manager) -> dict[str, Any]:
 
 
 # The body is read by hand (see below), so tell OpenAPI what it is.
-_DOCUMENT_BODY = {"requestBody": {"required": True, "description": "a path document (contour-teach/path@1)",
-                                  "content": {"application/json": {"schema": {"type": "object"}}}}}
+_DOCUMENT_BODY = {"requestBody": {"required": True,
+                                  "description": "a path document (contour-teach/path@1), or a V+ program (.v2 text "
+                                                 "starting with .PROGRAM): its MOVE/MOVES destinations become the knots",
+                                  "content": {"application/json": {"schema": {"type": "object"}},
+                                              "text/plain": {"schema": {"type": "string"}}}}}
 
 
 @router.post("/import", status_code=201, openapi_extra=_DOCUMENT_BODY)
-async def import_document(request: Request, store: StoreDep,
-                          name: Annotated[str | None, Query(description="program name; empty = part and knot count")] = None
+async def import_document(request: Request, store: StoreDep, manager: Manager,
+                          name: Annotated[str | None, Query(description="program name; empty = part and knot count "
+                                                                        "(V+: the .PROGRAM name)")] = None,
+                          workpiece: Annotated[str | None, Query(max_length=64, description="V+ only: the part the "
+                                                                 "program runs over (an id from GET /api/workpieces)")] = None,
                           ) -> dict[str, Any]:
-    """Store a path document sent as the JSON body (as downloaded, or from `contour-teach teach --out`)."""
+    """Store a path document sent as the JSON body (as downloaded, or from `contour-teach teach --out`), or a
+    V+ program (.v2), which the interpreter runs on kinematics to find its locations (422 with the line if not)."""
     declared = request.headers.get("content-length")
     if declared is not None and declared.isdigit() and int(declared) > MAX_DOCUMENT_BYTES:
         raise HTTPException(413, f"the document is {declared} bytes; at most {MAX_DOCUMENT_BYTES} are accepted")
@@ -117,14 +125,41 @@ async def import_document(request: Request, store: StoreDep,
         if size > MAX_DOCUMENT_BYTES:
             raise HTTPException(413, f"the document is over {MAX_DOCUMENT_BYTES} bytes; that many are accepted at most")
         chunks.append(chunk)
-    try:
-        doc = parse_document(b"".join(chunks))
-    except DocumentError as exc:
-        raise _unprocessable(str(exc)) from None
-    label = _name(name) if name is not None and name.strip() else default_name(doc)
+    raw = b"".join(chunks)
+    if looks_like_vplus(raw):
+        doc, program_name = await run_in_threadpool(_vplus_document, raw, workpiece, manager)
+    else:
+        if workpiece is not None:
+            raise _unprocessable("workpiece: only for a V+ program; a path document names its own part")
+        program_name = None
+        try:
+            doc = parse_document(raw)
+        except DocumentError as exc:
+            raise _unprocessable(str(exc)) from None
+    label = (_name(name) if name is not None and name.strip()
+             else _name(program_name) if program_name else default_name(doc))
     # The store is synchronous (a short transaction); keep the event loop free while it runs.
     program = await run_in_threadpool(store.add, label, doc, None)
     return _detail(program)
+
+
+def _vplus_document(raw: bytes, workpiece: str | None, manager: SessionManager) -> tuple[dict[str, Any], str]:
+    """A .v2 body as a checked path document and its program name (VplusError → 422 with the line)."""
+    try:
+        text = raw.decode("ascii")
+    except UnicodeDecodeError as exc:
+        raise _unprocessable(f"byte {exc.start} of the V+ program is not ASCII; a V+ program is ASCII text") from None
+    placed = None
+    if workpiece is not None:
+        known = manager.lookup_workpiece(workpiece)
+        if known is None:
+            raise _unprocessable(f"workpiece: {workpiece!r} is not a part here; GET /api/workpieces lists them")
+        placed = known.describe()
+    imported = document_from_vplus(text, placed)
+    try:
+        return check_document(imported.document), imported.name
+    except DocumentError as exc:
+        raise _unprocessable(f"the V+ program's locations make no path document: {exc}") from None
 
 
 @router.get("")

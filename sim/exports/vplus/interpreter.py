@@ -55,10 +55,11 @@ class Arm(Protocol):
 class KinematicArm:
     """An arm without physics: joints jump to each goal; a straight line is checked every millimetre for limits."""
 
-    def __init__(self, q_start: np.ndarray, robot: RobotConfig = COBRA_S600):
+    def __init__(self, q_start: np.ndarray, robot: RobotConfig = COBRA_S600, max_samples: int = 2_000_000):
         self.q = np.asarray(q_start, dtype=float).copy()
         self.robot = robot
         self._t = 0.0
+        self.samples_left = max_samples  # IK solutions along straight lines: bounds the time a program can take
 
     def joints(self) -> np.ndarray:
         return self.q.copy()
@@ -74,7 +75,10 @@ class KinematicArm:
 
     def move_line(self, start, goal, speed_frac=1.0, min_duration_s=0.0, elbow=None, flange_of=None) -> None:
         flange_of = flange_of or (lambda pose: pose)
-        n = int(min(10_000, max(1, math.ceil(float(np.linalg.norm(goal[:3] - start[:3]))))))
+        n = max(1, math.ceil(float(np.linalg.norm(goal[:3] - start[:3]))))  # the reach bounds it (~1200)
+        self.samples_left -= n
+        if self.samples_left < 0:
+            raise VplusError(0, "limit", "the straight lines add up to more than this run checks; split the program")
         q = self.q
         for u in np.arange(1, n + 1) / n:
             q = ik(flange_of(start + u * (goal - start)), q, self.robot, elbow)
@@ -275,6 +279,10 @@ class Interpreter:
             raise VplusError(line, "unreachable", f"{_shown(target)}: {exc}") from None
         except SettleTimeout as exc:
             raise VplusError(line, "settle", str(exc)) from None
+        except VplusError as exc:
+            if exc.line:
+                raise
+            raise VplusError(line, exc.kind, exc.reason) from None  # the arm's limit, at this line
         if not stmt.straight:
             self.elbow_request = None
         q = self.arm.joints()

@@ -1,0 +1,94 @@
+"""The export formats through the API and the CLI, and V+ programs imported as stored programs (real SQLite, real engine)."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from fastapi.testclient import TestClient
+
+from app.cli import main as cli_main
+from app.main import create_app
+from app.settings import Settings
+from app.store.database import Store
+from sim.config import PathConfig, TeachConfig
+from sim.playback import PlaybackSession
+from sim.teach import TeachSession
+
+
+@pytest.fixture(scope="module")
+def short_doc():
+    return TeachSession(TeachConfig(path=PathConfig(length_mm=20.0))).run()
+
+
+@pytest.fixture
+def client(tmp_path):
+    with TestClient(create_app(Settings(data_dir=tmp_path))) as c:
+        yield c
+
+
+def _stored(client, doc, name="short run"):
+    r = client.post("/api/programs/import", content=json.dumps(doc).encode(), params={"name": name})
+    assert r.status_code == 201, r.text
+    return r.json()["id"]
+
+
+def test_a_vplus_download_imports_back_as_the_same_path_and_plays_back(client, short_doc):
+    pid = _stored(client, short_doc)
+    v2 = client.get(f"/api/programs/{pid}/export", params={"format": "vplus"}).text
+    r = client.post("/api/programs/import", content=v2.encode(), params={"workpiece": "semicircle"},
+                    headers={"content-type": "text/plain"})
+    assert r.status_code == 201, r.text
+    again = r.json()
+    assert again["name"] == "short_run" and again["workpiece_id"] == "semicircle"
+    assert len(again["knots"]) == len(short_doc["knots"])
+    for a, b in zip(again["knots"], short_doc["knots"]):
+        assert np.linalg.norm([a["x_mm"] - b["x_mm"], a["y_mm"] - b["y_mm"], a["z_mm"] - b["z_mm"]]) < 0.002
+        assert a["joints"][1] > 0  # RIGHTY, as taught
+    played = PlaybackSession(client.get(f"/api/programs/{again['id']}").json(), mode="linear").run()
+    assert played["fault"] is None and played["deviation"]["max_mm"] <= 0.1
+
+
+@pytest.mark.parametrize("body, words", [
+    (".PROGRAM x()\n    SIGNAL 3\n.END\n", "line 2: unknown statement"),
+    (".PROGRAM x()\n    MOVES TRANS(900, 0, 40, 0, 180, 0)\n.END\n", "line 2: unreachable"),
+    (".PROGRAM x()\n    AUTO REAL i\n.END\n", "moves to no location"),
+    (".PROGRAM x()\n    MOVE TRANS(400, 0, 40, 0, 180, 0) ; \u00fc\n.END\n", "not ASCII"),
+])
+def test_a_bad_vplus_program_is_refused_with_its_line_and_nothing_is_stored(client, body, words):
+    before = client.get("/api/programs").json()["total"]
+    r = client.post("/api/programs/import", content=body.encode())
+    assert r.status_code == 422 and words in r.json()["detail"], r.text
+    assert client.get("/api/programs").json()["total"] == before
+
+
+def test_unknown_workpiece_for_a_vplus_import_is_refused(client):
+    r = client.post("/api/programs/import", content=b".PROGRAM x()\nMOVE TRANS(400,0,40,0,180,0)\n.END\n",
+                    params={"workpiece": "no-such-part"})
+    assert r.status_code == 422 and "workpiece" in r.json()["detail"]
+
+
+def test_cli_imports_a_vplus_program_and_vplus_run_runs_it(tmp_path, short_doc, capsys):
+    doc_file = tmp_path / "run.json"
+    doc_file.write_text(json.dumps(short_doc))
+    v2 = tmp_path / "run.v2"
+    assert cli_main(["export", str(doc_file), "--format", "vplus", "--out", str(v2)]) == 0
+    assert cli_main(["vplus", "run", str(v2), "--workpiece", "semicircle", "--json", str(tmp_path / "r.json")]) == 0
+    out = capsys.readouterr().out
+    n = len(short_doc["knots"])
+    assert f"MOVES/MOVE only: {n} reached" in out
+    report = json.loads((tmp_path / "r.json").read_text())
+    assert report["fault"] is None and report["deviation"]["max_mm"] <= 0.01
+    assert cli_main(["import", str(v2), "--data-dir", str(tmp_path / "data"), "--name", "from v2"]) == 0
+    store = Store.open(tmp_path / "data")
+    try:
+        rows, total = store.page(0, 10)
+        assert total == 1 and rows[0].name == "from v2"
+    finally:
+        store.close()
+    bad = tmp_path / "bad.v2"
+    bad.write_text(v2.read_text().replace("    DEPART", "    SIGNAL 1\n    DEPART"))
+    assert cli_main(["vplus", "run", str(bad), "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert "unknown statement" in err and f"bad.v2:line " in err
