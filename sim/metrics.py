@@ -30,6 +30,11 @@ def tracking_metrics(truth_z_mm, traced_z_mm, s_mm) -> dict[str, float | int]:
     }
 
 
+def knot_metrics(knots) -> dict[str, float | int]:
+    """tracking_metrics of sim.path.Knot objects: truth w_i, traced z_i and s along the line."""
+    return tracking_metrics([k.truth_z_mm for k in knots], [k.surface_z_mm for k in knots], [k.s_mm for k in knots])
+
+
 CHORD_SAMPLE_MM = 0.1  # the true profile is sampled this finely along the line for chord_max_mm
 
 
