@@ -21,7 +21,7 @@ from sim.exports.vplus.interpreter import Interpreter, KinematicArm
 from sim.exports.vplus.parser import parse_program
 from sim.kinematics import fk
 from sim.robot import HOME_Q
-from sim.teach import PATH_FORMAT
+from sim.path import Knot, PathDocument
 
 KNOT_VERBS = ("MOVE", "MOVES")
 _FIRST_CODE = re.compile(rb"\A(?:\s*(?:;[^\n]*)?\n)*\s*\.PROGRAM\b", re.IGNORECASE)
@@ -51,7 +51,7 @@ def document_from_vplus(text: str, workpiece: dict[str, Any] | None = None, tool
     if not moves:
         raise VplusError(program.last_line, "syntax", "the program moves to no location (MOVE or MOVES): "
                          "there is no path to import")
-    knots: list[dict[str, Any]] = []
+    knots: list[Knot] = []
     s_mm, previous = 0.0, None
     for i, r in enumerate(moves):
         flange = fk(np.array(r.joints), COBRA_S600)
@@ -59,9 +59,6 @@ def document_from_vplus(text: str, workpiece: dict[str, Any] | None = None, tool
         if previous is not None:
             s_mm += math.dist(previous, (x, y, z))
         previous = (x, y, z)
-        knots.append({"i": i, "s_mm": s_mm, "x_mm": x, "y_mm": y, "z_mm": z, "yaw_deg": yaw,
-                      "joints": [float(v) for v in r.joints], "t_s": r.t_s})
-    doc: dict[str, Any] = {"format": PATH_FORMAT, "knots": knots}
-    if workpiece is not None:
-        doc["workpiece"] = workpiece
-    return ImportedProgram(program.name, doc)
+        knots.append(Knot(i=i, s_mm=s_mm, x_mm=x, y_mm=y, z_mm=z, yaw_deg=yaw, joints=[float(v) for v in r.joints],
+                          t_s=r.t_s))
+    return ImportedProgram(program.name, PathDocument(knots=knots, workpiece=workpiece).to_dict())
