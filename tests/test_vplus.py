@@ -187,3 +187,39 @@ def test_physics_run_stops_at_the_unreachable_location_after_reaching_the_others
     assert [r.line for r in report.reached] == [5, 6]
     assert report.fault.line == 7 and report.fault.kind == "joint limit" and "J3" in report.fault.reason
     assert report.deviation()["max_mm"] <= 0.01
+
+
+# --- the fitted path ------------------------------------------------------------------------
+
+from sim.exports.fitted import fitted_document, reversals  # noqa: E402
+
+
+def test_reversals_count_turns_not_noise():
+    assert reversals(np.array([0, 1, 2, 3, 2, 1, 0.0])) == 1
+    assert reversals(np.array([0, 1, 0, 1, 0.0])) == 3
+    assert reversals(np.array([0, 0.01, 0, 0.02, 1.0])) == 0
+
+
+def test_fitted_paper_path_has_no_staircase_and_runs(paper_doc):
+    fitted = fitted_document(paper_doc)
+    path = fitted["export_path"]
+    assert path["ripple"]["taught_reversals"] >= 5 and path["ripple"]["fitted_reversals"] == 1  # the top only
+    assert path["tol_mm"] == pytest.approx(2.21 / 2)
+    assert path["deviation"]["n"] == len(paper_doc["knots"])
+    assert 0 < path["deviation"]["rms_mm"] < path["deviation"]["max_mm"] < 2 * 2.21  # within two SDD of every knot
+    text = to_vplus(fitted, "fitted", speed_mmps=100)
+    assert "path: fitted" in text and f"max {path['deviation']['max_mm']:.3f} mm" in text
+    report = run_under_physics(text)
+    assert report.fault is None, report.fault
+    moves = [r for r in report.reached if r.verb == "MOVES"]
+    assert len(moves) == len(fitted["knots"])
+    for k, r in zip(fitted["knots"], moves):
+        assert np.linalg.norm(np.array(r.reached_pose[:3]) - [k["x_mm"], k["y_mm"], k["z_mm"]]) <= 0.01
+    spacing = np.linalg.norm(np.diff([[k["x_mm"], k["z_mm"]] for k in fitted["knots"]], axis=0), axis=1)
+    assert np.allclose(spacing, spacing.mean(), rtol=0.05)  # resampled evenly along the curve
+
+
+def test_fitted_ramp_rises_without_a_turn():
+    doc = TeachSession(TeachConfig(workpiece_id="ramp")).run()
+    path = fitted_document(doc)["export_path"]
+    assert path["ripple"]["taught_reversals"] > 0 and path["ripple"]["fitted_reversals"] == 0
