@@ -8,6 +8,7 @@ MuJoCo. The robot is kept apart from the scene (menagerie habit): `robot_xml()` 
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import mujoco
 import numpy as np
@@ -26,22 +27,60 @@ GROUP_TABLE, GROUP_WORKPIECE = 2, 3
 HOME_Q = (0.0, 60.0, 0.0, -60.0)
 
 
+@dataclass(frozen=True)
+class Chain:
+    """The arm's kinematic chain and masses in SI, read by the MJCF below and the URDF export (one source).
+
+    Body origins: link1 at (0, 0, j1_height_m) on the base (J1); link2 at (l1_m, 0, link2_rise_m) on
+    link1 (J2); the quill at (l2_m, 0, quill_z_m) on link2, where J3 slides down and J4 turns the flange;
+    the TCP tool_length_m below the flange, sensor 2 dx_m along the flange's x."""
+
+    l1_m: float
+    l2_m: float
+    j1_height_m: float
+    link2_rise_m: float
+    quill_z_m: float
+    tool_length_m: float
+    dx_m: float
+    sensor_radius_m: float
+    sensor_length_m: float
+    # (mass kg, centre of mass in the body, diagonal inertia kg m^2) of link1, link2, quill, flange+tool
+    inertials: tuple[tuple[float, tuple[float, float, float], tuple[float, float, float]], ...]
+
+
+def arm_chain(robot: RobotConfig = COBRA_S600, tool: ToolConfig = ToolConfig()) -> Chain:
+    l1, l2 = robot.link1_mm / 1000, robot.link2_mm / 1000
+    j1_height = 0.387  # J1 to link-1 top on the s600 drawing
+    rise = 0.03
+    flange_top = robot.flange_top_z_mm / 1000
+    tl, dx = tool.length_mm / 1000, tool.dx_mm / 1000
+    return Chain(l1_m=l1, l2_m=l2, j1_height_m=j1_height, link2_rise_m=rise,
+                 quill_z_m=flange_top - j1_height - rise,  # the flange at flange_top with J3 = 0
+                 tool_length_m=tl, dx_m=dx, sensor_radius_m=tool.sensor_radius_mm / 1000, sensor_length_m=0.05,
+                 inertials=((8.0, (l1 / 2, 0.0, 0.0), (0.02, 0.09, 0.09)),
+                            (5.0, (l2 / 2, 0.0, 0.0), (0.01, 0.04, 0.04)),
+                            (1.5, (0.0, 0.0, 0.15), (0.012, 0.012, 0.0005)),
+                            (0.6, (dx / 2, 0.0, -tl / 2), (0.001, 0.001, 0.001))))
+
+
+def _inertial(chain: Chain, i: int) -> str:
+    mass, pos, diag = chain.inertials[i]
+    return (f'<inertial pos="{" ".join(f"{v:g}" for v in pos)}" mass="{mass:g}" '
+            f'diaginertia="{" ".join(f"{v:g}" for v in diag)}"/>')
+
+
 def robot_xml(robot: RobotConfig = COBRA_S600, tool: ToolConfig = ToolConfig(),
               physics: PhysicsConfig = PhysicsConfig()) -> str:
     """MJCF of the arm and the smart tool (position actuators with velocity feedback)."""
-    l1, l2 = robot.link1_mm / 1000, robot.link2_mm / 1000
+    chain = arm_chain(robot, tool)
+    l1, l2 = chain.l1_m, chain.l2_m
     lims = robot.joint_limits()
     j1r = f"{math.radians(lims[0][0]):.6f} {math.radians(lims[0][1]):.6f}"
     j2r = f"{math.radians(lims[1][0]):.6f} {math.radians(lims[1][1]):.6f}"
     j3r = f"0 {robot.j3_stroke_mm / 1000:.6f}"
     j4r = f"{math.radians(lims[3][0]):.6f} {math.radians(lims[3][1]):.6f}"
-    flange_top = robot.flange_top_z_mm / 1000
-    link_z = 0.387  # J1 to link-1 top on the s600 drawing
-    quill_drop = link_z - flange_top  # link-2 plane down to the flange with J3 = 0
-    tl = tool.length_mm / 1000
-    dx = tool.dx_mm / 1000
-    sr = tool.sensor_radius_mm / 1000
-    sensor_len = 0.05
+    link_z = chain.j1_height_m
+    tl, dx, sr, sensor_len = chain.tool_length_m, chain.dx_m, chain.sensor_radius_m, chain.sensor_length_m
     home = " ".join(f"{v:.6f}" for v in (math.radians(HOME_Q[0]), math.radians(HOME_Q[1]), HOME_Q[2] / 1000,
                                           math.radians(HOME_Q[3])))
     return f"""
@@ -59,21 +98,21 @@ def robot_xml(robot: RobotConfig = COBRA_S600, tool: ToolConfig = ToolConfig(),
       <geom class="visual" type="box" size="0.13 0.13 0.01" pos="0 0 0.01" rgba="0.3 0.3 0.3 1"/>
       <body name="link1" pos="0 0 {link_z}" gravcomp="1">
         <joint name="j1" type="hinge" axis="0 0 1" range="{j1r}" armature="0.8"/>
-        <inertial pos="{l1 / 2} 0 0" mass="8" diaginertia="0.02 0.09 0.09"/>
+        {_inertial(chain, 0)}
         <geom class="visual" type="capsule" fromto="0 0 0 {l1} 0 0" size="0.07" rgba="0.85 0.85 0.82 1"/>
         <geom class="collision" type="capsule" fromto="0 0 0 {l1} 0 0" size="0.07"/>
-        <body name="link2" pos="{l1} 0 0.03" gravcomp="1">
+        <body name="link2" pos="{l1} 0 {chain.link2_rise_m}" gravcomp="1">
           <joint name="j2" type="hinge" axis="0 0 1" range="{j2r}" armature="0.3"/>
-          <inertial pos="{l2 / 2} 0 0" mass="5" diaginertia="0.01 0.04 0.04"/>
+          {_inertial(chain, 1)}
           <geom class="visual" type="capsule" fromto="0 0 0 {l2} 0 0" size="0.055" rgba="0.2 0.45 0.8 1"/>
           <geom class="collision" type="capsule" fromto="0 0 0 {l2} 0 0" size="0.055"/>
-          <body name="quill" pos="{l2} 0 {-0.03 - quill_drop:.4f}" gravcomp="1">
+          <body name="quill" pos="{l2} 0 {chain.quill_z_m:.6f}" gravcomp="1">
             <joint name="j3" type="slide" axis="0 0 -1" range="{j3r}" armature="2"/>
-            <inertial pos="0 0 0.15" mass="1.5" diaginertia="0.012 0.012 0.0005"/>
+            {_inertial(chain, 2)}
             <geom class="visual" type="cylinder" size="0.0125 0.15" pos="0 0 0.15" rgba="0.6 0.6 0.6 1"/>
             <body name="flange" pos="0 0 0" gravcomp="1">
               <joint name="j4" type="hinge" axis="0 0 1" range="{j4r}" armature="0.01"/>
-              <inertial pos="{dx / 2} 0 {-tl / 2}" mass="0.6" diaginertia="0.001 0.001 0.001"/>
+              {_inertial(chain, 3)}
               <geom class="visual" type="cylinder" size="0.03 0.005" pos="0 0 -0.005" rgba="0.3 0.3 0.3 1"/>
               <geom name="holder" class="visual" type="box" size="{dx / 2 + 0.012:.4f} 0.012 0.008"
                     pos="{dx / 2:.4f} 0 {-(tl - sensor_len) - 0.008:.4f}" rgba="0.95 0.6 0.1 1"/>

@@ -1,5 +1,5 @@
-// Contour Teach programs: save a finished teaching run, list (paged), rename, delete, download,
-// import a path document and play a program back on the simulated arm.
+// Contour Teach programs: save a finished teaching run, list (paged), rename, delete, download (every
+// export format, as taught or fitted), import a path document or a V+ program and play a program back.
 //
 // Kept apart from app.js (and wrapped in an IIFE) because classic scripts share one global scope:
 // app.js already declares `$`, `api`, `fmt`, ... at top level, and redeclaring them here would be a
@@ -17,6 +17,7 @@
   let total = 0;
   let saveFor = null;                      // id of the finished teaching session Save would keep
   let playback = null;                     // {id, program, timer} of the playback being watched
+  let formats = [];                        // the export formats, from the server's one list
 
   function say(msg, isError) {
     const ok = $("prog-message"), bad = $("prog-error");
@@ -123,9 +124,16 @@
     const tr = el("tr");
     tr.dataset.id = p.id;
     const nameCell = el("td", { className: "name" }, el("span", { className: "pname", textContent: p.name }));
-    const exportUrl = (fmt) => `/api/programs/${encodeURIComponent(p.id)}/export?format=${fmt}`;
+    const exportUrl = (fmt, fitted) => `/api/programs/${encodeURIComponent(p.id)}/export?format=${fmt}${fitted ? "&path=fitted" : ""}`;
     // `download` with no value: the browser keeps the server's Content-Disposition file name.
-    const link = (fmt, text) => el("a", { href: exportUrl(fmt), textContent: text, download: "", className: `dl-${fmt}` });
+    const link = (f, fitted) => el("a", {
+      href: exportUrl(f.id, fitted), textContent: fitted ? `${f.label}, fitted` : f.label, download: "",
+      className: `dl-${f.id}${fitted ? "-fitted" : ""}`,
+      title: fitted ? `${f.description}; the path as lines and arcs, resampled (no staircase)` : f.description,
+    });
+    // One menu of every export format the server lists (GET /api/programs/formats), as taught and fitted.
+    const menu = el("details", { className: "dl-menu" }, el("summary", { textContent: "download" }),
+      el("div", { className: "dl-items" }, ...formats.flatMap((f) => (f.fits_path ? [link(f, false), link(f, true)] : [link(f, false)]))));
     const mode = el("select", { className: "pb-mode", title: "joint: joint-space moves (MOVE); linear: straight lines (MOVES)" },
       el("option", { value: "joint", textContent: "joint" }), el("option", { value: "linear", textContent: "linear" }));
     const play = el("button", { type: "button", className: "pb-play", textContent: "play back" });
@@ -141,7 +149,7 @@
       el("td", { className: "n", textContent: p.knot_count }),
       el("td", { className: "n", textContent: num(p.mse_mm2) }),
       el("td", { className: "n", textContent: num(p.std_mm) }),
-      el("td", { className: "dl" }, link("json", "JSON"), " ", link("csv", "CSV"), " ", link("vplus", "V+")),
+      el("td", { className: "dl" }, menu),
       el("td", { className: "pb" }, mode, " ", play),
       el("td", { className: "act" }, rename, " ", del),
     );
@@ -198,8 +206,10 @@
     try {
       // The File itself is the body: the browser streams it and sends its length, so the server can
       // refuse a huge file (413) before anything is read into this page's memory.
+      // A V+ program (.v2) is text the server runs to find its locations; anything else is a path document.
+      const vplus = /\.v2$/i.test(file.name);
       const p = await api("POST", `/api/programs/import?name=${encodeURIComponent(stem)}`, undefined,
-        { body: file, contentType: "application/json" });
+        { body: file, contentType: vplus ? "text/plain" : "application/json" });
       say(`Imported “${p.name}” (${p.knot_count} knots).`);
       offset = 0;
       await refresh();
@@ -295,7 +305,10 @@
     watch.observe($("session-id"), { childList: true, characterData: true, subtree: true });
     seen = `${$("state").dataset.state}|${$("session-id").textContent}`;
     updateSave();
-    refresh().then(() => { document.body.dataset.programsReady = "1"; });
+    api("GET", "/api/programs/formats")
+      .then((r) => { formats = r.items; }, fail("Export formats"))
+      .then(refresh)
+      .then(() => { document.body.dataset.programsReady = "1"; });
   }
 
   if (document.readyState === "loading") document.addEventListener("DOMContentLoaded", init);

@@ -92,3 +92,37 @@ def test_cli_imports_a_vplus_program_and_vplus_run_runs_it(tmp_path, short_doc, 
     assert cli_main(["vplus", "run", str(bad), "--quiet"]) == 2
     err = capsys.readouterr().err
     assert "unknown statement" in err and f"bad.v2:line " in err
+
+
+EXPECTED = {  # format: (file name ending, media type)
+    "json": (".json", "application/json"), "csv": (".csv", "text/csv; charset=utf-8"),
+    "part_csv": (".part.csv", "text/csv; charset=utf-8"), "vplus": (".v2", "text/plain; charset=utf-8"),
+    "ros2": (".joint_trajectory.yaml", "application/yaml"), "urdf": (".urdf", "application/xml"),
+}
+
+
+def test_every_format_downloads_with_its_name_and_media_type(client, short_doc):
+    listed = client.get("/api/programs/formats").json()["items"]
+    assert {f["id"]: (f["ending"], f["media_type"]) for f in listed} == EXPECTED
+    pid = _stored(client, short_doc, "short run")
+    for fmt, (ending, media) in EXPECTED.items():
+        for path in ("knots", "fitted"):
+            r = client.get(f"/api/programs/{pid}/export", params={"format": fmt, "path": path})
+            assert r.status_code == 200, (fmt, path, r.text)
+            assert r.headers["content-type"] == media
+            stem = "short_run_fitted" if path == "fitted" and fmt != "urdf" else "short_run"
+            assert r.headers["content-disposition"] == f'attachment; filename="{stem}{ending}"'
+    fitted = client.get(f"/api/programs/{pid}/export", params={"format": "json", "path": "fitted"}).json()
+    assert fitted["export_path"]["kind"] == "fitted" and fitted["export_path"]["deviation"]["n"] == len(short_doc["knots"])
+
+
+def test_export_options_are_checked(client, short_doc):
+    pid = _stored(client, short_doc)
+    v2 = client.get(f"/api/programs/{pid}/export", params={"format": "vplus", "tool_z_mm": 150, "tool_roll_deg": 15,
+                                                             "speed_mmps": 40}).text
+    assert "TOOL TRANS(0.000, 0.000, 150.000, 0.000, 0.000, 15.000)" in v2 and "SPEED 40 MMPS ALWAYS" in v2
+    for bad in ({"format": "xlsx"}, {"format": "vplus", "tool_z_mm": 900}, {"format": "vplus", "path": "smooth"},
+                {"format": "csv", "path": "fitted", "tol_mm": 0}, {"format": "vplus", "speed_mmps": -1}):
+        r = client.get(f"/api/programs/{pid}/export", params=bad)
+        assert r.status_code == 422, (bad, r.text)
+        assert next(iter(set(bad) - {"format"}), "format") in r.json()["detail"]

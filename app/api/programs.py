@@ -9,13 +9,17 @@ from pydantic import BaseModel, ConfigDict, Field
 from starlette.concurrency import run_in_threadpool
 
 from app.store.documents import MAX_DOCUMENT_BYTES, DocumentError, check_document, clean_name, default_name, parse_document
-from app.store.downloads import FORMATS, content_disposition, render
+from app.store.downloads import EXPORT_FORMATS, FORMATS, ExportOptions, content_disposition, render
 from app.sessions.playback_runs import PlaybackRefused, start_playback
 from app.sessions.manager import SessionManager, json_safe
 from app.store.database import Program, ProgramNotFound, Store
+from sim.errors import UnreachableError
 from sim.exports.vplus.importer import document_from_vplus, looks_like_vplus
+from sim.exports.vplus.locations import ToolOffset
+from sim.exports.vplus.writer import DEFAULT_APPROACH_PCT, DEFAULT_SPEED_MMPS
 
 router = APIRouter(prefix="/programs", tags=["programs"])
+FormatId = Literal[FORMATS]  # type: ignore[valid-type]  (the registry's ids, for the query's enum)
 
 _STRICT = ConfigDict(extra="forbid", allow_inf_nan=False)
 MAX_PAGE = 200
@@ -162,6 +166,14 @@ def _vplus_document(raw: bytes, workpiece: str | None, manager: SessionManager) 
         raise _unprocessable(f"the V+ program's locations make no path document: {exc}") from None
 
 
+@router.get("/formats")
+def export_formats() -> dict[str, Any]:
+    """The export formats (the page's download menu is made from this list): id, label, file name ending,
+    media type, whether path=fitted applies, and what the file is."""
+    return {"items": [{"id": f.id, "label": f.label, "ending": f.ending, "media_type": f.media_type,
+                       "fits_path": f.fits_path, "description": f.description} for f in EXPORT_FORMATS]}
+
+
 @router.get("")
 def list_programs(store: StoreDep, offset: Annotated[int, Query(ge=0, le=10**9)] = 0,
                   limit: Annotated[int, Query(ge=1, le=MAX_PAGE)] = 50) -> dict[str, Any]:
@@ -195,10 +207,34 @@ def delete(program_id: str, store: StoreDep) -> Response:
 
 @router.get("/{program_id}/export")
 def export(program_id: str, store: StoreDep,
-           format: Annotated[Literal["json", "csv", "vplus"], Query(description=" | ".join(FORMATS))] = "json") -> Response:
-    """The program as a download: the path document, one CSV row per knot, or a V+ program."""
+           format: Annotated[FormatId, Query(description="; ".join(f"{f.id}: {f.description}" for f in EXPORT_FORMATS))] = "json",
+           path: Annotated[Literal["knots", "fitted"], Query(description="knots: as taught; fitted: lines and arcs "
+                                                             "within tol_mm, resampled every spacing_mm (not urdf)")] = "knots",
+           tol_mm: Annotated[float | None, Query(ge=0.01, le=10, description="fitted: rms tolerance [mm] (default SDD / 2)")] = None,
+           spacing_mm: Annotated[float | None, Query(ge=0.1, le=50, description="fitted: spacing of the points [mm] "
+                                                                                "(default the taught step)")] = None,
+           tool_x_mm: Annotated[float | None, Query(ge=-300, le=300, description="V+: a playback tool's TCP x in the "
+                                                                                "flange frame [mm] (default: the teaching tool)")] = None,
+           tool_y_mm: Annotated[float | None, Query(ge=-300, le=300, description="V+: playback tool y [mm]")] = None,
+           tool_z_mm: Annotated[float | None, Query(ge=-300, le=300, description="V+: playback tool z, down the quill [mm]")] = None,
+           tool_roll_deg: Annotated[float | None, Query(ge=-360, le=360, description="V+: playback tool roll [deg]")] = None,
+           speed_mmps: Annotated[float, Query(gt=0, le=2000, description="V+: contour speed at the TCP [mm/s]")] = DEFAULT_SPEED_MMPS,
+           approach_pct: Annotated[float, Query(gt=0, le=100, description="V+: approach and retreat speed [%]")] = DEFAULT_APPROACH_PCT,
+           speed_pct: Annotated[float, Query(ge=1, le=100, description="ROS 2: playback speed of the timing [%]")] = 100.0,
+           ) -> Response:
+    """The program as a download in one of the export formats, with its file name and media type."""
     program = _found(store, program_id)
-    download = render(program.document, format, program.name)
+    tool_given = [v for v in (tool_x_mm, tool_y_mm, tool_z_mm, tool_roll_deg) if v is not None]
+    tool = (ToolOffset(tool_x_mm or 0.0, tool_y_mm or 0.0, tool_z_mm or 0.0, tool_roll_deg or 0.0)
+            if tool_given else None)
+    options = ExportOptions(path=path, tol_mm=tol_mm, spacing_mm=spacing_mm, tool=tool, speed_mmps=speed_mmps,
+                            approach_pct=approach_pct, speed_pct=speed_pct)
+    try:
+        download = render(program.document, format, program.name, options)
+    except UnreachableError as exc:
+        raise _unprocessable(f"the program's knots cannot be written as {format}: {exc}") from None
+    except ValueError as exc:  # ConfigError (a tool out of range) included: it names the field
+        raise _unprocessable(str(exc)) from None
     return Response(download.text, media_type=download.media_type,
                     headers={"Content-Disposition": content_disposition(download.filename)})
 

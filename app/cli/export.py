@@ -1,4 +1,4 @@
-"""`contour-teach export`: a path-document file or a stored program as JSON, CSV or V+ (stdout or --out)."""
+"""`contour-teach export`: a path-document file or a stored program in any export format (stdout or --out)."""
 
 from __future__ import annotations
 
@@ -6,6 +6,9 @@ import argparse
 import re
 import sys
 from pathlib import Path
+
+from app.store.downloads import EXPORT_FORMATS, FORMATS
+from sim.exports.vplus.writer import DEFAULT_APPROACH_PCT, DEFAULT_SPEED_MMPS
 
 _PROGRAM_ID = re.compile(r"[0-9a-f]{32}")
 
@@ -17,7 +20,8 @@ def _fail(message: str) -> int:
 
 def _export(args: argparse.Namespace) -> int:
     from app.store.documents import DocumentError, parse_document
-    from app.store.downloads import render
+    from app.store.downloads import ExportOptions, render
+    from sim.exports.vplus.locations import ToolOffset
 
     source = Path(args.source)
     if source.is_file():
@@ -44,23 +48,55 @@ def _export(args: argparse.Namespace) -> int:
         doc, name = program.document, program.name
     else:
         return _fail(f"{args.source!r} is neither a file nor a program id (32 hex digits, from GET /api/programs)")
-    download = render(doc, args.format, name)
+    tool = None
+    if args.tool_mm is not None or args.tool_roll_deg is not None:
+        x, y, z = args.tool_mm if args.tool_mm is not None else (0.0, 0.0, 0.0)
+        tool = ToolOffset(x, y, z, args.tool_roll_deg or 0.0)
+    options = ExportOptions(path=args.path, tol_mm=args.tol_mm, spacing_mm=args.spacing_mm, tool=tool,
+                            speed_mmps=args.speed_mmps, approach_pct=args.approach_pct, speed_pct=args.speed_pct)
+    try:
+        download = render(doc, args.format, name, options)
+    except ValueError as exc:  # a tool out of range (ConfigError), a path too short to fit, ...
+        return _fail(str(exc))
+    fitted = options.path == "fitted" and args.format != "urdf"
     if args.out is None:
         sys.stdout.write(download.text)
     else:
         args.out.parent.mkdir(parents=True, exist_ok=True)
         args.out.write_text(download.text)
-        print(f"wrote {args.out} ({args.format}, {len(doc['knots'])} knots)", file=sys.stderr)
+        print(f"wrote {args.out} ({args.format}, {len(doc['knots'])} knots{', fitted' if fitted else ''})", file=sys.stderr)
+    if fitted:
+        from sim.exports.fitted import fitted_document
+
+        p = fitted_document(doc, args.tol_mm, args.spacing_mm)["export_path"]
+        d, r = p["deviation"], p["ripple"]
+        print(f"fitted: {len(p['pieces'])} pieces ({', '.join(x['kind'] for x in p['pieces'])}) within {p['tol_mm']:g} mm, "
+              f"every {p['spacing_mm']:g} mm; from the {d['n']} taught knots max {d['max_mm']:.3f} mm, rms "
+              f"{d['rms_mm']:.3f} mm; z reversals {r['taught_reversals']} taught, {r['fitted_reversals']} fitted",
+              file=sys.stderr)
     return 0
 
 
 def add_export_parser(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser(
-        "export", help="write a taught path as JSON, CSV or a V+ program",
+        "export", help="write a taught path as JSON, CSV, part-frame CSV, V+, a ROS 2 trajectory or the URDF",
         description="Export a path document (a file from `contour-teach teach --out`, or a JSON download) "
                     "or a program stored by the web app (its id) as JSON, CSV (units in the header) or V+.")
     p.add_argument("source", metavar="PATH_OR_PROGRAM_ID", help="a path-document JSON file, or a stored program's id")
-    p.add_argument("--format", required=True, choices=["json", "csv", "vplus"], help="output format")
+    p.add_argument("--format", required=True, choices=list(FORMATS),
+                   help="; ".join(f"{f.id}: {f.description}" for f in EXPORT_FORMATS))
+    p.add_argument("--path", default="knots", choices=["knots", "fitted"],
+                   help="knots: as taught (default); fitted: lines and arcs within --tol-mm, resampled (no staircase)")
+    p.add_argument("--tol-mm", type=float, default=None, help="fitted: rms tolerance [mm] (default SDD / 2)")
+    p.add_argument("--spacing-mm", type=float, default=None, help="fitted: point spacing [mm] (default the taught step)")
+    p.add_argument("--tool-mm", type=float, nargs=3, metavar=("X", "Y", "Z"), default=None,
+                   help="V+: a playback tool's TCP in the flange frame, z down the quill [mm] (default: the teaching tool)")
+    p.add_argument("--tool-roll-deg", type=float, default=None, help="V+: the playback tool's roll [deg]")
+    p.add_argument("--speed-mmps", type=float, default=DEFAULT_SPEED_MMPS,
+                   help=f"V+: contour speed at the TCP [mm/s] (default {DEFAULT_SPEED_MMPS:g})")
+    p.add_argument("--approach-pct", type=float, default=DEFAULT_APPROACH_PCT,
+                   help=f"V+: approach and retreat speed [%%] (default {DEFAULT_APPROACH_PCT:g})")
+    p.add_argument("--speed-pct", type=float, default=100.0, help="ROS 2: playback speed of the timing [%%] (default 100)")
     p.add_argument("--out", type=Path, default=None, help="file to write (default: standard output)")
     p.add_argument("--data-dir", type=Path, default=None,
                    help="the web app's data directory holding contour-teach.db (default ./data or CONTOUR_TEACH_DATA_DIR)")

@@ -207,7 +207,8 @@ def fitted_document(doc: dict[str, Any], tol_mm: float | None = None, spacing_mm
             "deviation": {"n": int(dev.size), "max_mm": float(dev.max()),
                           "rms_mm": float(math.sqrt(float(np.mean(dev ** 2))))},
             "ripple": {"taught_reversals": reversals(z), "fitted_reversals": reversals(rz), "eps_mm": RIPPLE_EPS_MM}}
-    return {**doc, "knots": out_knots, "export_path": path, "metrics": None}
+    # The taught run's metrics describe the taught knots, not these: left out.
+    return {**{k: v for k, v in doc.items() if k != "metrics"}, "knots": out_knots, "export_path": path}
 
 
 def path_for_export(doc: dict[str, Any], path: str = "knots", tol_mm: float | None = None,

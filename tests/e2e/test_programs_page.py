@@ -91,18 +91,25 @@ def test_save_list_rename_download_playback_import_delete(base_url, browser, tmp
     assert httpx.get(f"{base_url}/api/programs/{program_id}").json()["name"] == "semicircle, renamed"
     row = page.locator(f"#program-list tr[data-id='{program_id}']")
 
-    # The three downloads answer with the server's file name.
+    # Every format in the download menu answers with the server's file name, as taught and fitted.
+    row.locator("details.dl-menu summary").click()
+    assert row.locator("a.dl-vplus-fitted").is_visible()
     bodies = {}
-    for fmt, ext in (("json", "json"), ("csv", "csv"), ("vplus", "v2")):
+    for fmt, ext in (("json", "json"), ("csv", "csv"), ("vplus", "v2"), ("part_csv", "part.csv"),
+                     ("ros2", "joint_trajectory.yaml"), ("urdf", "urdf"), ("vplus-fitted", "v2")):
         href = row.locator(f"a.dl-{fmt}").get_attribute("href")
-        assert href == f"/api/programs/{program_id}/export?format={fmt}"
+        fitted = fmt.endswith("-fitted")
+        fmt = fmt.removesuffix("-fitted")
+        assert href == f"/api/programs/{program_id}/export?format={fmt}" + ("&path=fitted" if fitted else "")
+        ext = f"fitted.{ext}" if fitted else ext
         r = page.request.get(base_url + href)
         assert r.status == 200, (fmt, r.status)
-        assert r.headers["content-disposition"] == f'attachment; filename="semicircle_renamed.{ext}"'
-        bodies[fmt] = r.body()
+        assert r.headers["content-disposition"] == f'attachment; filename="semicircle_renamed{"_" if fitted else "."}{ext}"'
+        bodies[fmt + ("-fitted" if fitted else "")] = r.body()
     n = stored["knot_count"]
     assert len(bodies["csv"].decode().strip().splitlines()) == n + 1
     assert b".PROGRAM" in bodies["vplus"] and b"MOVES" in bodies["vplus"]
+    assert b"path: fitted" in bodies["vplus-fitted"] and b"<robot" in bodies["urdf"] and b"joint_names" in bodies["ros2"]
 
     # Play back in joint mode at speed 0 (the Run field): the deviation is shown in mm.
     row.locator("select.pb-mode").select_option("joint")
@@ -146,6 +153,11 @@ def test_save_list_rename_download_playback_import_delete(base_url, browser, tmp
     imported = httpx.get(f"{base_url}/api/programs/{again.get_attribute('data-id')}").json()
     assert imported["knots"] == stored["knots"]
     assert "Imported" in page.inner_text("#prog-message")
+    # The V+ download comes back too: the server runs it to find its locations.
+    page.set_input_files("#prog-import", files=[{"name": "from_controller.v2", "mimeType": "text/plain",
+                                                  "buffer": bodies["vplus"]}])
+    wait_rows(page, 3)
+    assert page.is_hidden("#prog-error") and row_named(page, "from_controller").count() == 1
 
     if SHOTS:
         os.makedirs(SHOTS, exist_ok=True)

@@ -1,0 +1,91 @@
+"""A URDF of the Cobra s600 with the smart tool, from the same chain as the MuJoCo model (sim/robot.py arm_chain), for RViz and MoveIt.
+
+Links base_link, link1, link2, quill, flange, and fixed frames tcp (sensor 1's face, the taught knots'
+point), sensor1 and sensor2; joints j1, j2 (revolute), j3 (prismatic, down), j4 (revolute), with the
+limits and speeds of sim/config.py. SI units as URDF requires. A <mujoco> element keeps the fixed
+frames as bodies when MuJoCo imports the file (ROS tools ignore it).
+"""
+
+from __future__ import annotations
+
+import math
+from xml.sax.saxutils import quoteattr
+
+from sim.config import COBRA_S600, RobotConfig, ToolConfig
+from sim.robot import JOINTS, arm_chain
+
+FILE_EXTENSION = "urdf"
+ROBOT_NAME = "cobra_s600_smart_tool"
+TCP_LINK = "tcp"
+_EFFORT = (300.0, 150.0, 500.0, 20.0)  # not on the datasheet: generous, for planners that require a number
+
+
+def _f(v: float) -> str:
+    return f"{v + 0.0:.10g}"
+
+
+def _xyz(x: float, y: float, z: float) -> str:
+    return f"{_f(x)} {_f(y)} {_f(z)}"
+
+
+def _link(name: str, inertial=None, visuals: tuple[str, ...] = ()) -> str:
+    body = []
+    if inertial is not None:
+        mass, pos, diag = inertial
+        body.append(f'    <inertial><origin xyz="{_xyz(*pos)}"/><mass value="{_f(mass)}"/>'
+                    f'<inertia ixx="{_f(diag[0])}" ixy="0" ixz="0" iyy="{_f(diag[1])}" iyz="0" izz="{_f(diag[2])}"/>'
+                    "</inertial>")
+    body += [f"    {v}" for v in visuals]
+    return f'  <link name="{name}">\n' + "".join(b + "\n" for b in body) + "  </link>"
+
+
+def _cylinder(radius: float, length: float, xyz: tuple[float, float, float], rpy: str = "0 0 0",
+              colour: str = "grey") -> str:
+    return (f'<visual><origin xyz="{_xyz(*xyz)}" rpy="{rpy}"/><geometry><cylinder radius="{_f(radius)}" '
+            f'length="{_f(length)}"/></geometry><material name="{colour}"/></visual>')
+
+
+def to_urdf(robot: RobotConfig = COBRA_S600, tool: ToolConfig = ToolConfig(), comment: str = "") -> str:
+    """The URDF text (see the module docstring)."""
+    c = arm_chain(robot, tool)
+    lims = robot.joint_limits()
+    speeds = (math.radians(robot.speed_limits[0]), math.radians(robot.speed_limits[1]),
+              robot.speed_limits[2] / 1000.0, math.radians(robot.speed_limits[3]))
+    lower = (math.radians(lims[0][0]), math.radians(lims[1][0]), lims[2][0] / 1000.0, math.radians(lims[3][0]))
+    upper = (math.radians(lims[0][1]), math.radians(lims[1][1]), lims[2][1] / 1000.0, math.radians(lims[3][1]))
+    along_x = f"0 {_f(math.pi / 2)} 0"
+    links = [
+        _link("base_link", None, (_cylinder(0.09, c.j1_height_m - 0.04, (0, 0, (c.j1_height_m - 0.04) / 2), colour="white"),)),
+        _link("link1", c.inertials[0], (_cylinder(0.07, c.l1_m, (c.l1_m / 2, 0, 0), along_x, "white"),)),
+        _link("link2", c.inertials[1], (_cylinder(0.055, c.l2_m, (c.l2_m / 2, 0, 0), along_x, "blue"),)),
+        _link("quill", c.inertials[2], (_cylinder(0.0125, 0.3, (0, 0, 0.15)),)),
+        _link("flange", c.inertials[3], (
+            _cylinder(c.sensor_radius_m, c.sensor_length_m, (0, 0, -c.tool_length_m + c.sensor_length_m / 2), colour="black"),
+            _cylinder(c.sensor_radius_m, c.sensor_length_m, (c.dx_m, 0, -c.tool_length_m + c.sensor_length_m / 2),
+                      colour="black"))),
+        _link(TCP_LINK), _link("sensor1"), _link("sensor2"),
+    ]
+    origins = ((0, 0, c.j1_height_m), (c.l1_m, 0, c.link2_rise_m), (c.l2_m, 0, c.quill_z_m), (0, 0, 0))
+    chain = (("base_link", "link1"), ("link1", "link2"), ("link2", "quill"), ("quill", "flange"))
+    kinds = ("revolute", "revolute", "prismatic", "revolute")
+    axes = ("0 0 1", "0 0 1", "0 0 -1", "0 0 1")
+    joints = []
+    for i, name in enumerate(JOINTS):
+        parent, child = chain[i]
+        joints.append(f'  <joint name="{name}" type="{kinds[i]}"><parent link="{parent}"/><child link="{child}"/>'
+                      f'<origin xyz="{_xyz(*origins[i])}"/><axis xyz="{axes[i]}"/>'
+                      f'<limit lower="{_f(lower[i])}" upper="{_f(upper[i])}" velocity="{_f(speeds[i])}" '
+                      f'effort="{_f(_EFFORT[i])}"/></joint>')
+    for name, xyz in ((TCP_LINK, (0, 0, -c.tool_length_m)), ("sensor1", (0, 0, -c.tool_length_m)),
+                      ("sensor2", (c.dx_m, 0, -c.tool_length_m))):
+        joints.append(f'  <joint name="flange_to_{name}" type="fixed"><parent link="flange"/><child link="{name}"/>'
+                      f'<origin xyz="{_xyz(*xyz)}"/></joint>')
+    note = f"  <!-- {comment.replace('--', '-')} -->\n" if comment else ""
+    materials = "".join(f'  <material name="{n}"><color rgba="{rgba}"/></material>\n' for n, rgba in
+                        (("white", "0.85 0.85 0.82 1"), ("blue", "0.2 0.45 0.8 1"), ("grey", "0.6 0.6 0.6 1"),
+                         ("black", "0.15 0.15 0.15 1")))
+    return (f'<?xml version="1.0"?>\n<robot name={quoteattr(ROBOT_NAME)}>\n'
+            "  <!-- Adept Cobra s600 with the dual-sensor smart tool, generated by Contour Teach from sim/config.py; "
+            "SI units (m, rad); the tcp frame is sensor 1's face -->\n" + note +
+            '  <mujoco><compiler fusestatic="false" discardvisual="false"/></mujoco>\n' + materials +
+            "\n".join(links + joints) + "\n</robot>\n")
