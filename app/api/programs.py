@@ -4,16 +4,19 @@ from __future__ import annotations
 
 from typing import Annotated, Any, Literal
 
-from fastapi import APIRouter, Depends, HTTPException, Query, Request, Response
+from fastapi import APIRouter, Query, Request, Response
 from pydantic import BaseModel, ConfigDict, Field
 from starlette.concurrency import run_in_threadpool
 
+from app.api.deps import ManagerDep as Manager
+from app.api.deps import StoreDep
+from app.api.errors import BodyTooLarge, RequestInvalid
+from app.sessions.manager import InvalidTransition, json_safe
+from app.sessions.playback_runs import start_playback
+from app.store.database import Program
 from app.store.documents import MAX_DOCUMENT_BYTES, DocumentError, check_document, clean_name, default_name, parse_document
 from app.store.downloads import EXPORT_FORMATS, FORMATS, ExportOptions, content_disposition, render
-from app.sessions.playback_runs import PlaybackRefused, start_playback
-from app.sessions.manager import SessionManager, json_safe
-from app.store.database import Program, ProgramNotFound, Store
-from sim.errors import UnreachableError
+from sim.errors import ContourTeachError
 from sim.exports.vplus.importer import document_from_vplus, looks_like_vplus
 from sim.exports.vplus.locations import ToolOffset
 from sim.exports.vplus.writer import DEFAULT_APPROACH_PCT, DEFAULT_SPEED_MMPS
@@ -47,36 +50,6 @@ class PlaybackIn(BaseModel):
     speed_pct: float = Field(100.0, ge=1, le=100, description="the arm's programmed speed, like V+ SPEED [% of the joint maxima]")
 
 
-def get_store(request: Request) -> Store:
-    return request.app.state.store
-
-
-def get_manager(request: Request) -> SessionManager:
-    return request.app.state.sessions
-
-
-StoreDep = Annotated[Store, Depends(get_store)]
-Manager = Annotated[SessionManager, Depends(get_manager)]
-
-
-def _unprocessable(message: str) -> HTTPException:
-    return HTTPException(status_code=422, detail=message)
-
-
-def _name(value: Any, field: str = "name") -> str:
-    try:
-        return clean_name(value, field)
-    except DocumentError as exc:
-        raise _unprocessable(str(exc)) from None
-
-
-def _found(store: Store, program_id: str) -> Program:
-    try:
-        return store.get(program_id)
-    except ProgramNotFound as exc:
-        raise HTTPException(status_code=404, detail=str(exc)) from None
-
-
 def _detail(program: Program) -> dict[str, Any]:
     doc = program.document
     return {**program.summary(), "params": doc.get("params"), "workpiece": doc.get("workpiece"),
@@ -88,16 +61,16 @@ def save(body: SaveIn, store: StoreDep, manager: Manager) -> dict[str, Any]:
     """Keep a finished teaching session (state "done") as a program."""
     session = manager.get(body.session_id)  # SessionNotFound → 404
     if session.kind != "teach":
-        raise HTTPException(409, f"session {session.id!r} is a {session.kind} session; only a teaching session is saved as a program")
+        raise InvalidTransition(f"session {session.id!r} is a {session.kind} session; only a teaching session is saved as a program")
     if session.state != "done" or session.document is None:
         hint = ("wait until its state is \"done\"" if session.state in ("created", "running", "paused")
                 else "only a finished run has a program; teach it again")
-        raise HTTPException(409, f"session {session.id!r} is {session.state}, not done; {hint}")
+        raise InvalidTransition(f"session {session.id!r} is {session.state}, not done; {hint}")
     try:
         doc = check_document(json_safe(session.document))
     except DocumentError as exc:  # e.g. a run that recorded no knot
-        raise HTTPException(409, f"session {session.id!r} has no program to save: {exc}") from None
-    name = _name(body.name) if body.name is not None and body.name.strip() else default_name(doc)
+        raise InvalidTransition(f"session {session.id!r} has no program to save: {exc}") from None
+    name = clean_name(body.name, "name") if body.name is not None and body.name.strip() else default_name(doc)
     return _detail(store.add(name, doc, session_id=session.id))
 
 
@@ -120,50 +93,47 @@ async def import_document(request: Request, store: StoreDep, manager: Manager,
     V+ program (.v2), which the interpreter runs on kinematics to find its locations (422 with the line if not)."""
     declared = request.headers.get("content-length")
     if declared is not None and declared.isdigit() and int(declared) > MAX_DOCUMENT_BYTES:
-        raise HTTPException(413, f"the document is {declared} bytes; at most {MAX_DOCUMENT_BYTES} are accepted")
+        raise BodyTooLarge(f"the document is {declared} bytes; at most {MAX_DOCUMENT_BYTES} are accepted")
     # Read the body ourselves (not a pydantic model): json would accept NaN, and a model would turn
     # a bad document into a list of type errors instead of one sentence about the path document.
     chunks, size = [], 0
     async for chunk in request.stream():
         size += len(chunk)
         if size > MAX_DOCUMENT_BYTES:
-            raise HTTPException(413, f"the document is over {MAX_DOCUMENT_BYTES} bytes; that many are accepted at most")
+            raise BodyTooLarge(f"the document is over {MAX_DOCUMENT_BYTES} bytes; that many are accepted at most")
         chunks.append(chunk)
     raw = b"".join(chunks)
     if looks_like_vplus(raw):
         doc, program_name = await run_in_threadpool(_vplus_document, raw, workpiece, manager)
     else:
         if workpiece is not None:
-            raise _unprocessable("workpiece: only for a V+ program; a path document names its own part")
+            raise RequestInvalid("workpiece: only for a V+ program; a path document names its own part")
         program_name = None
-        try:
-            doc = parse_document(raw)
-        except DocumentError as exc:
-            raise _unprocessable(str(exc)) from None
-    label = (_name(name) if name is not None and name.strip()
-             else _name(program_name) if program_name else default_name(doc))
+        doc = parse_document(raw)
+    label = (clean_name(name, "name") if name is not None and name.strip()
+             else clean_name(program_name, "name") if program_name else default_name(doc))
     # The store is synchronous (a short transaction); keep the event loop free while it runs.
     program = await run_in_threadpool(store.add, label, doc, None)
     return _detail(program)
 
 
-def _vplus_document(raw: bytes, workpiece: str | None, manager: SessionManager) -> tuple[dict[str, Any], str]:
+def _vplus_document(raw: bytes, workpiece: str | None, manager: Any) -> tuple[dict[str, Any], str]:
     """A .v2 body as a checked path document and its program name (VplusError → 422 with the line)."""
     try:
         text = raw.decode("ascii")
     except UnicodeDecodeError as exc:
-        raise _unprocessable(f"byte {exc.start} of the V+ program is not ASCII; a V+ program is ASCII text") from None
+        raise RequestInvalid(f"byte {exc.start} of the V+ program is not ASCII; a V+ program is ASCII text") from None
     placed = None
     if workpiece is not None:
         known = manager.lookup_workpiece(workpiece)
         if known is None:
-            raise _unprocessable(f"workpiece: {workpiece!r} is not a part here; GET /api/workpieces lists them")
+            raise RequestInvalid(f"workpiece: {workpiece!r} is not a part here; GET /api/workpieces lists them")
         placed = known.describe()
     imported = document_from_vplus(text, placed)
     try:
         return check_document(imported.document), imported.name
     except DocumentError as exc:
-        raise _unprocessable(f"the V+ program's locations make no path document: {exc}") from None
+        raise DocumentError(f"the V+ program's locations make no path document: {exc}") from None
 
 
 @router.get("/formats")
@@ -184,24 +154,17 @@ def list_programs(store: StoreDep, offset: Annotated[int, Query(ge=0, le=10**9)]
 
 @router.get("/{program_id}")
 def get_program(program_id: str, store: StoreDep) -> dict[str, Any]:
-    return _detail(_found(store, program_id))
+    return _detail(store.get(program_id))
 
 
 @router.patch("/{program_id}")
 def rename(program_id: str, body: RenameIn, store: StoreDep) -> dict[str, Any]:
-    name = _name(body.name)
-    try:
-        return store.rename(program_id, name).summary()
-    except ProgramNotFound as exc:
-        raise HTTPException(404, str(exc)) from None
+    return store.rename(program_id, clean_name(body.name, "name")).summary()
 
 
 @router.delete("/{program_id}", status_code=204)
 def delete(program_id: str, store: StoreDep) -> Response:
-    try:
-        store.delete(program_id)
-    except ProgramNotFound as exc:
-        raise HTTPException(404, str(exc)) from None
+    store.delete(program_id)
     return Response(status_code=204)
 
 
@@ -223,7 +186,7 @@ def export(program_id: str, store: StoreDep,
            speed_pct: Annotated[float, Query(ge=1, le=100, description="ROS 2: playback speed of the timing [%]")] = 100.0,
            ) -> Response:
     """The program as a download in one of the export formats, with its file name and media type."""
-    program = _found(store, program_id)
+    program = store.get(program_id)
     tool_given = [v for v in (tool_x_mm, tool_y_mm, tool_z_mm, tool_roll_deg) if v is not None]
     tool = (ToolOffset(tool_x_mm or 0.0, tool_y_mm or 0.0, tool_z_mm or 0.0, tool_roll_deg or 0.0)
             if tool_given else None)
@@ -231,10 +194,10 @@ def export(program_id: str, store: StoreDep,
                             approach_pct=approach_pct, speed_pct=speed_pct)
     try:
         download = render(program.document, format, program.name, options)
-    except UnreachableError as exc:
-        raise _unprocessable(f"the program's knots cannot be written as {format}: {exc}") from None
-    except ValueError as exc:  # ConfigError (a tool out of range) included: it names the field
-        raise _unprocessable(str(exc)) from None
+    except ContourTeachError:
+        raise  # ConfigError (a tool out of range), UnreachableError: the table answers, naming the field
+    except ValueError as exc:  # a path too short to fit
+        raise RequestInvalid(str(exc)) from None
     return Response(download.text, media_type=download.media_type,
                     headers={"Content-Disposition": content_disposition(download.filename)})
 
@@ -243,9 +206,6 @@ def export(program_id: str, store: StoreDep,
 def playback(program_id: str, store: StoreDep, manager: Manager, body: PlaybackIn | None = None) -> dict[str, Any]:
     """Replay the program on the simulated arm: a session of kind "playback", watched at /api/sessions/{id}."""
     body = body or PlaybackIn()
-    program = _found(store, program_id)
-    try:
-        session = start_playback(manager, program.id, program.document, body.mode, body.speed, body.speed_pct)
-    except PlaybackRefused as exc:
-        raise _unprocessable(str(exc)) from None
+    program = store.get(program_id)
+    session = start_playback(manager, program.id, program.document, body.mode, body.speed, body.speed_pct)
     return session.detail()
