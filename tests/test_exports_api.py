@@ -121,8 +121,9 @@ def test_export_options_are_checked(client, short_doc):
     v2 = client.get(f"/api/programs/{pid}/export", params={"format": "vplus", "tool_z_mm": 150, "tool_roll_deg": 15,
                                                              "speed_mmps": 40}).text
     assert "TOOL TRANS(0.000, 0.000, 150.000, 0.000, 0.000, 15.000)" in v2 and "SPEED 40 MMPS ALWAYS" in v2
-    for bad in ({"format": "xlsx"}, {"format": "vplus", "tool_z_mm": 900}, {"format": "vplus", "path": "smooth"},
-                {"format": "csv", "path": "fitted", "tol_mm": 0}, {"format": "vplus", "speed_mmps": -1}):
+    for bad, word in (({"format": "xlsx"}, "format"), ({"format": "vplus", "tool_z_mm": 900}, "tool_z_mm"),
+                      ({"format": "vplus", "path": "smooth"}, "path"),
+                      ({"format": "csv", "path": "fitted", "tol_mm": 0}, "tol_mm"),
+                      ({"format": "vplus", "speed_mmps": -1}, "speed_mmps")):
         r = client.get(f"/api/programs/{pid}/export", params=bad)
-        assert r.status_code == 422, (bad, r.text)
-        assert next(iter(set(bad) - {"format"}), "format") in r.json()["detail"]
+        assert r.status_code == 422 and word in r.json()["detail"], (bad, r.text)
