@@ -127,11 +127,11 @@
     const exportUrl = (fmt, fitted) => `/api/programs/${encodeURIComponent(p.id)}/export?format=${fmt}${fitted ? "&path=fitted" : ""}`;
     // `download` with no value: the browser keeps the server's Content-Disposition file name.
     const link = (f, fitted) => el("a", {
-      href: exportUrl(f.id, fitted), textContent: fitted ? `${f.label}, fitted` : f.label, download: "",
-      className: `dl-${f.id}${fitted ? "-fitted" : ""}`,
-      title: fitted ? `${f.description}; the path as lines and arcs, resampled (no staircase)` : f.description,
+      href: exportUrl(f.name, fitted), textContent: fitted ? `${f.label}, fitted` : f.label, download: "",
+      className: `dl-${f.name}${fitted ? "-fitted" : ""}`,
+      title: fitted ? `${f.summary}; the path as lines and arcs, resampled (no staircase)` : f.summary,
     });
-    // One menu of every export format the server lists (GET /api/programs/formats), as taught and fitted.
+    // One menu of every export format the server lists (GET /api/meta), as taught and fitted.
     const menu = el("details", { className: "dl-menu" }, el("summary", { textContent: "download" }),
       el("div", { className: "dl-items" }, ...formats.flatMap((f) => (f.fits_path ? [link(f, false), link(f, true)] : [link(f, false)]))));
     const mode = el("select", { className: "pb-mode", title: "joint: joint-space moves (MOVE); linear: straight lines (MOVES)" },
@@ -305,8 +305,8 @@
     watch.observe($("session-id"), { childList: true, characterData: true, subtree: true });
     seen = `${$("state").dataset.state}|${$("session-id").textContent}`;
     updateSave();
-    api("GET", "/api/programs/formats")
-      .then((r) => { formats = r.items; }, fail("Export formats"))
+    api("GET", "/api/meta")
+      .then((m) => { formats = m.export_formats; }, fail("Export formats"))
       .then(refresh)
       .then(() => { document.body.dataset.programsReady = "1"; });
   }

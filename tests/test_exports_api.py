@@ -102,8 +102,9 @@ EXPECTED = {  # format: (file name ending, media type)
 
 
 def test_every_format_downloads_with_its_name_and_media_type(client, short_doc):
-    listed = client.get("/api/programs/formats").json()["items"]
-    assert {f["id"]: (f["ending"], f["media_type"]) for f in listed} == EXPECTED
+    listed = client.get("/api/meta").json()["export_formats"]
+    assert {f["name"]: ("." + f["extension"], f["media_type"]) for f in listed} == EXPECTED
+    assert [f["name"] for f in listed if not f["fits_path"]] == ["urdf"]
     pid = _stored(client, short_doc, "short run")
     for fmt, (ending, media) in EXPECTED.items():
         for path in ("knots", "fitted"):

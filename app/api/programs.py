@@ -4,25 +4,27 @@ from __future__ import annotations
 
 from typing import Annotated, Any, Literal
 
-from fastapi import APIRouter, Query, Request, Response
+from fastapi import APIRouter, Depends, Query, Request, Response
 from pydantic import BaseModel, ConfigDict, Field
 from starlette.concurrency import run_in_threadpool
 
 from app.api.deps import ManagerDep as Manager
 from app.api.deps import StoreDep
 from app.api.errors import BodyTooLarge, RequestInvalid
+from app.auth.roles import NOT_FOUND, Principal, require_role
 from app.sessions.manager import InvalidTransition, json_safe
 from app.sessions.playback_runs import start_playback
 from app.store.database import Program
 from app.store.documents import MAX_DOCUMENT_BYTES, DocumentError, check_document, clean_name, default_name, parse_document
-from app.store.downloads import EXPORT_FORMATS, FORMATS, ExportOptions, content_disposition, render
+from app.store.downloads import EXPORT_FORMATS, ExportOptions, content_disposition, render
 from sim.errors import ContourTeachError
+from sim.exports.fitted import PATH_KINDS
 from sim.exports.vplus.importer import document_from_vplus, looks_like_vplus
 from sim.exports.vplus.locations import ToolOffset
 from sim.exports.vplus.writer import DEFAULT_APPROACH_PCT, DEFAULT_SPEED_MMPS
+from sim.playback import PLAYBACK_MODES
 
 router = APIRouter(prefix="/programs", tags=["programs"])
-FormatId = Literal[FORMATS]  # type: ignore[valid-type]  (the registry's ids, for the query's enum)
 
 _STRICT = ConfigDict(extra="forbid", allow_inf_nan=False)
 MAX_PAGE = 200
@@ -46,8 +48,21 @@ class PlaybackIn(BaseModel):
 
     model_config = _STRICT
     speed: float = Field(1.0, ge=0, le=1000, description="real-time factor of the view; 0 = as fast as possible")
-    mode: Literal["joint", "linear"] = Field("joint", description="joint: cubic joint segments (MOVE); linear: straight lines (MOVES)")
+    mode: Literal[tuple(PLAYBACK_MODES)] = Field(
+        "joint", description="; ".join(f"{name}: {summary}" for name, summary in PLAYBACK_MODES.items()))
     speed_pct: float = Field(100.0, ge=1, le=100, description="the arm's programmed speed, like V+ SPEED [% of the joint maxima]")
+
+
+Operator = Annotated[Principal, Depends(require_role("operator"))]
+
+
+def program_owner(conn) -> str | None | object:
+    """The owner id of the program in the path (NOT_FOUND if there is none: the route answers 404)."""
+    exists, owner = conn.app.state.store.owner_of(conn.path_params.get("program_id", ""))
+    return owner if exists else NOT_FOUND
+
+
+OwnerOnly = [Depends(require_role("operator", owner_of=program_owner))]
 
 
 def _detail(program: Program) -> dict[str, Any]:
@@ -57,7 +72,7 @@ def _detail(program: Program) -> dict[str, Any]:
 
 
 @router.post("", status_code=201)
-def save(body: SaveIn, store: StoreDep, manager: Manager) -> dict[str, Any]:
+def save(who: Operator, body: SaveIn, store: StoreDep, manager: Manager) -> dict[str, Any]:
     """Keep a finished teaching session (state "done") as a program."""
     session = manager.get(body.session_id)  # SessionNotFound → 404
     if session.kind != "teach":
@@ -71,7 +86,7 @@ def save(body: SaveIn, store: StoreDep, manager: Manager) -> dict[str, Any]:
     except DocumentError as exc:  # e.g. a run that recorded no knot
         raise InvalidTransition(f"session {session.id!r} has no program to save: {exc}") from None
     name = clean_name(body.name, "name") if body.name is not None and body.name.strip() else default_name(doc)
-    return _detail(store.add(name, doc, session_id=session.id))
+    return _detail(store.add(name, doc, session_id=session.id, owner_id=who.user_id))
 
 
 # The body is read by hand (see below), so tell OpenAPI what it is.
@@ -83,7 +98,7 @@ _DOCUMENT_BODY = {"requestBody": {"required": True,
 
 
 @router.post("/import", status_code=201, openapi_extra=_DOCUMENT_BODY)
-async def import_document(request: Request, store: StoreDep, manager: Manager,
+async def import_document(who: Operator, request: Request, store: StoreDep, manager: Manager,
                           name: Annotated[str | None, Query(description="program name; empty = part and knot count "
                                                                         "(V+: the .PROGRAM name)")] = None,
                           workpiece: Annotated[str | None, Query(max_length=64, description="V+ only: the part the "
@@ -113,7 +128,7 @@ async def import_document(request: Request, store: StoreDep, manager: Manager,
     label = (clean_name(name, "name") if name is not None and name.strip()
              else clean_name(program_name, "name") if program_name else default_name(doc))
     # The store is synchronous (a short transaction); keep the event loop free while it runs.
-    program = await run_in_threadpool(store.add, label, doc, None)
+    program = await run_in_threadpool(store.add, label, doc, None, who.user_id)
     return _detail(program)
 
 
@@ -136,15 +151,7 @@ def _vplus_document(raw: bytes, workpiece: str | None, manager: Any) -> tuple[di
         raise DocumentError(f"the V+ program's locations make no path document: {exc}") from None
 
 
-@router.get("/formats")
-def export_formats() -> dict[str, Any]:
-    """The export formats (the page's download menu is made from this list): id, label, file name ending,
-    media type, whether path=fitted applies, and what the file is."""
-    return {"items": [{"id": f.id, "label": f.label, "ending": f.ending, "media_type": f.media_type,
-                       "fits_path": f.fits_path, "description": f.description} for f in EXPORT_FORMATS]}
-
-
-@router.get("")
+@router.get("", dependencies=[Depends(require_role("viewer"))])
 def list_programs(store: StoreDep, offset: Annotated[int, Query(ge=0, le=10**9)] = 0,
                   limit: Annotated[int, Query(ge=1, le=MAX_PAGE)] = 50) -> dict[str, Any]:
     """Newest first, without knots: {"items", "total", "offset", "limit"}."""
@@ -152,27 +159,28 @@ def list_programs(store: StoreDep, offset: Annotated[int, Query(ge=0, le=10**9)]
     return {"items": [p.summary() for p in rows], "total": total, "offset": offset, "limit": limit}
 
 
-@router.get("/{program_id}")
+@router.get("/{program_id}", dependencies=[Depends(require_role("viewer"))])
 def get_program(program_id: str, store: StoreDep) -> dict[str, Any]:
     return _detail(store.get(program_id))
 
 
-@router.patch("/{program_id}")
+@router.patch("/{program_id}", dependencies=OwnerOnly)
 def rename(program_id: str, body: RenameIn, store: StoreDep) -> dict[str, Any]:
     return store.rename(program_id, clean_name(body.name, "name")).summary()
 
 
-@router.delete("/{program_id}", status_code=204)
+@router.delete("/{program_id}", status_code=204, dependencies=OwnerOnly)
 def delete(program_id: str, store: StoreDep) -> Response:
     store.delete(program_id)
     return Response(status_code=204)
 
 
-@router.get("/{program_id}/export")
+@router.get("/{program_id}/export", dependencies=[Depends(require_role("viewer"))])
 def export(program_id: str, store: StoreDep,
-           format: Annotated[FormatId, Query(description="; ".join(f"{f.id}: {f.description}" for f in EXPORT_FORMATS))] = "json",
-           path: Annotated[Literal["knots", "fitted"], Query(description="knots: as taught; fitted: lines and arcs "
-                                                             "within tol_mm, resampled every spacing_mm (not urdf)")] = "knots",
+           format: Annotated[Literal[tuple(EXPORT_FORMATS)], Query(description="; ".join(
+               f"{f.name}: {f.summary}" for f in EXPORT_FORMATS.values()))] = "json",
+           path: Annotated[Literal[PATH_KINDS], Query(description="knots: as taught; fitted: lines and arcs "
+                                                      "within tol_mm, resampled every spacing_mm (not urdf)")] = "knots",
            tol_mm: Annotated[float | None, Query(ge=0.01, le=10, description="fitted: rms tolerance [mm] (default SDD / 2)")] = None,
            spacing_mm: Annotated[float | None, Query(ge=0.1, le=50, description="fitted: spacing of the points [mm] "
                                                                                 "(default the taught step)")] = None,
@@ -185,7 +193,7 @@ def export(program_id: str, store: StoreDep,
            approach_pct: Annotated[float, Query(gt=0, le=100, description="V+: approach and retreat speed [%]")] = DEFAULT_APPROACH_PCT,
            speed_pct: Annotated[float, Query(ge=1, le=100, description="ROS 2: playback speed of the timing [%]")] = 100.0,
            ) -> Response:
-    """The program as a download in one of the export formats, with its file name and media type."""
+    """The program as a download in one of the export formats (GET /api/meta lists them), with its file name and media type."""
     program = store.get(program_id)
     tool_given = [v for v in (tool_x_mm, tool_y_mm, tool_z_mm, tool_roll_deg) if v is not None]
     tool = (ToolOffset(tool_x_mm or 0.0, tool_y_mm or 0.0, tool_z_mm or 0.0, tool_roll_deg or 0.0)
@@ -202,7 +210,7 @@ def export(program_id: str, store: StoreDep,
                     headers={"Content-Disposition": content_disposition(download.filename)})
 
 
-@router.post("/{program_id}/playback", status_code=201)
+@router.post("/{program_id}/playback", status_code=201, dependencies=[Depends(require_role("operator"))])
 def playback(program_id: str, store: StoreDep, manager: Manager, body: PlaybackIn | None = None) -> dict[str, Any]:
     """Replay the program on the simulated arm: a session of kind "playback", watched at /api/sessions/{id}."""
     body = body or PlaybackIn()

@@ -7,7 +7,7 @@ import re
 import sys
 from pathlib import Path
 
-from app.store.downloads import EXPORT_FORMATS, FORMATS
+from app.store.downloads import EXPORT_FORMATS
 from sim.exports.vplus.writer import DEFAULT_APPROACH_PCT, DEFAULT_SPEED_MMPS
 
 _PROGRAM_ID = re.compile(r"[0-9a-f]{32}")
@@ -83,8 +83,8 @@ def add_export_parser(subparsers: argparse._SubParsersAction) -> None:
         description="Export a path document (a file from `contour-teach teach --out`, or a JSON download) "
                     "or a program stored by the web app (its id) as JSON, CSV (units in the header) or V+.")
     p.add_argument("source", metavar="PATH_OR_PROGRAM_ID", help="a path-document JSON file, or a stored program's id")
-    p.add_argument("--format", required=True, choices=list(FORMATS),
-                   help="; ".join(f"{f.id}: {f.description}" for f in EXPORT_FORMATS))
+    p.add_argument("--format", required=True, choices=list(EXPORT_FORMATS),
+                   help="; ".join(f"{f.name}: {f.summary}" for f in EXPORT_FORMATS.values()))
     p.add_argument("--path", default="knots", choices=["knots", "fitted"],
                    help="knots: as taught (default); fitted: lines and arcs within --tol-mm, resampled (no staircase)")
     p.add_argument("--tol-mm", type=float, default=None, help="fitted: rms tolerance [mm] (default SDD / 2)")

@@ -1,15 +1,12 @@
-"""A stored program as a file in one of the export formats, with its media type and a file name safe to hand a browser.
-
-EXPORT_FORMATS is the one list of formats (id, label, file name ending, media type, whether the path
-can be fitted); the API's query, the CLI's choices and the page's menu are made from it.
-"""
+"""A stored program as a file in one of the export formats, with its media type and a file name safe to hand a browser."""
 
 from __future__ import annotations
 
 import re
 import unicodedata
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any, Callable
+from typing import Any
 
 from sim.config import ToolConfig
 from sim.exports.fitted import path_for_export
@@ -18,7 +15,7 @@ from sim.exports.part_frame import to_part_frame_csv
 from sim.exports.ros2 import to_joint_trajectory
 from sim.exports.urdf import to_urdf
 from sim.exports.vplus.locations import ToolOffset
-from sim.exports.vplus.writer import DEFAULT_APPROACH_PCT, DEFAULT_SPEED_MMPS, to_vplus
+from sim.exports.vplus.writer import DEFAULT_APPROACH_PCT, DEFAULT_SPEED_MMPS, FILE_EXTENSION as VPLUS_EXTENSION, to_vplus
 
 
 @dataclass(frozen=True)
@@ -36,41 +33,48 @@ class ExportOptions:
 
 @dataclass(frozen=True)
 class ExportFormat:
-    id: str
-    label: str
-    ending: str  # after the program's name: ".v2", ".joint_trajectory.yaml"
+    """One download format: its name in ?format=, a one-line summary, file extension, media type, the page's
+    label, whether path=fitted applies, and its writer."""
+
+    name: str
+    summary: str
+    extension: str
     media_type: str
-    fits_path: bool  # path=fitted applies
-    description: str
-    write: Callable[[dict[str, Any], str, ExportOptions], str]
+    write: Callable[[dict[str, Any], str, ExportOptions], str]  # (path document, program name, options) -> text
+    label: str = ""
+    fits_path: bool = True
 
 
 def _tool_config(doc: dict[str, Any]) -> ToolConfig:
     t = (doc.get("params") or {}).get("tool") or {}
-    keep = {k: t[k] for k in ("sdd_mm", "dx_mm", "sr_mm", "length_mm", "sensor_radius_mm") if k in t}
-    return ToolConfig(**keep)
+    return ToolConfig(**{k: t[k] for k in ("sdd_mm", "dx_mm", "sr_mm", "length_mm", "sensor_radius_mm") if k in t})
 
 
-EXPORT_FORMATS: tuple[ExportFormat, ...] = (
-    ExportFormat("json", "JSON", ".json", "application/json", True,
-                 "the path document (contour-teach/path@1)", lambda d, n, o: to_json(d)),
-    ExportFormat("csv", "CSV", ".csv", "text/csv; charset=utf-8", True,
-                 "one row per knot, robot base frame, units in the header", lambda d, n, o: to_csv(d)),
-    ExportFormat("part_csv", "CSV, part frame", ".part.csv", "text/csv; charset=utf-8", True,
-                 "poses in the part's own frame (origin and axes in the header), for any robot",
-                 lambda d, n, o: to_part_frame_csv(d)),
-    ExportFormat("vplus", "V+ (.v2)", ".v2", "text/plain; charset=utf-8", True,
-                 "a V+ program for the Adept Cobra: TOOL, work frame, TRANS locations, SPEED, APPRO/MOVES/DEPART",
-                 lambda d, n, o: to_vplus(d, n, tool=o.tool, speed_mmps=o.speed_mmps, approach_pct=o.approach_pct)),
-    ExportFormat("ros2", "ROS 2 trajectory", ".joint_trajectory.yaml", "application/yaml", True,
-                 "trajectory_msgs/msg/JointTrajectory (rad, m, playback timing)",
-                 lambda d, n, o: to_joint_trajectory(d, o.speed_pct, comment=n)),
-    ExportFormat("urdf", "URDF", ".urdf", "application/xml", False,
-                 "the Cobra s600 with this program's smart tool (for RViz and MoveIt)",
-                 lambda d, n, o: to_urdf(tool=_tool_config(d), comment=n)),
-)
-FORMATS = tuple(f.id for f in EXPORT_FORMATS)
-_BY_ID = {f.id: f for f in EXPORT_FORMATS}
+# The one list of download formats (GET /api/programs/{id}/export, /api/meta, the CLI and the page read it):
+# add a format by appending an ExportFormat here.
+EXPORT_FORMATS: dict[str, ExportFormat] = {
+    f.name: f
+    for f in (
+        ExportFormat("json", "the path document (import it again, or give it to contour-teach export)", "json",
+                     "application/json", lambda doc, name, o: to_json(doc), "JSON"),
+        # blank cells where an imported knot carries only the pose
+        ExportFormat("csv", "one row per knot: pose, joints, s, heights and error (robot base frame)", "csv",
+                     "text/csv; charset=utf-8", lambda doc, name, o: to_csv(doc), "CSV"),
+        ExportFormat("part_csv", "the poses in the part's own frame (origin and axes in the header), for any robot",
+                     "part.csv", "text/csv; charset=utf-8", lambda doc, name, o: to_part_frame_csv(doc), "CSV, part frame"),
+        # .v2: V+ program files on Adept controllers
+        ExportFormat("vplus", "a V+ program the Cobra runs: TOOL, work frame, TRANS locations, SPEED, APPRO/MOVES/DEPART",
+                     VPLUS_EXTENSION, "text/plain; charset=utf-8",
+                     lambda doc, name, o: to_vplus(doc, name, tool=o.tool, speed_mmps=o.speed_mmps,
+                                                   approach_pct=o.approach_pct), "V+ (.v2)"),
+        ExportFormat("ros2", "a ROS 2 trajectory_msgs/JointTrajectory (YAML; rad, m; playback timing)",
+                     "joint_trajectory.yaml", "application/yaml",
+                     lambda doc, name, o: to_joint_trajectory(doc, o.speed_pct, comment=name), "ROS 2 trajectory"),
+        ExportFormat("urdf", "a URDF of the Cobra s600 with this program's smart tool (RViz, MoveIt)", "urdf",
+                     "application/xml", lambda doc, name, o: to_urdf(tool=_tool_config(doc), comment=name), "URDF",
+                     fits_path=False),
+    )
+}
 
 
 @dataclass(frozen=True)
@@ -91,15 +95,14 @@ def safe_filename(name: str, extension: str, fallback: str = "program") -> str:
 
 
 def render(doc: dict[str, Any], fmt: str, name: str, options: ExportOptions = ExportOptions()) -> Download:
-    """The document in `fmt` (one of FORMATS); ValueError names the formats, or says why the path cannot be fitted."""
-    spec = _BY_ID.get(fmt)
-    if spec is None:
-        raise ValueError(f"format {fmt!r} is not one of {', '.join(FORMATS)}")
-    fitted = spec.fits_path and options.path == "fitted"
-    shaped = path_for_export(doc, options.path, options.tol_mm, options.spacing_mm) if spec.fits_path else doc
-    text = spec.write(shaped, name, options)
+    """The document in `fmt` (a key of EXPORT_FORMATS); ValueError names the formats, or says why the path cannot be fitted."""
+    if fmt not in EXPORT_FORMATS:
+        raise ValueError(f"format {fmt!r} is not one of {', '.join(EXPORT_FORMATS)}")
+    export = EXPORT_FORMATS[fmt]
+    fitted = export.fits_path and options.path == "fitted"
+    shaped = path_for_export(doc, options.path, options.tol_mm, options.spacing_mm) if export.fits_path else doc
     stem = f"{name}_fitted" if fitted else name
-    return Download(text, spec.media_type, safe_filename(stem, spec.ending.lstrip(".")))
+    return Download(export.write(shaped, name, options), export.media_type, safe_filename(stem, export.extension))
 
 
 def content_disposition(filename: str) -> str:
