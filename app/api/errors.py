@@ -11,7 +11,6 @@ from __future__ import annotations
 from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
-from pydantic import BaseModel
 
 from app.auth.accounts import AccountError, AccountExists, AccountNotFound, LocalModeHasNoAccounts
 from app.auth.passwords import PasswordRefused
@@ -45,12 +44,6 @@ class MediaTypeUnsupported(ValueError):
 
 class RequestInvalid(ValueError):
     """The request's form, fields or query do not say what the route needs; the message says which."""
-
-
-class ErrorOut(BaseModel):
-    """Every refusal: one sentence saying what is wrong and how to fix it."""
-
-    detail: str
 
 
 # error class -> HTTP status
