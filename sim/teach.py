@@ -17,10 +17,11 @@ from typing import Any, Callable
 import numpy as np
 
 from sim.algorithms import Observation, Setup, make_algorithm
-from sim.config import TeachConfig
+from sim.config import COBRA_S600, TeachConfig
 from sim.engine import RigEngine
 from sim.errors import TeachFault  # noqa: F401 (re-exported: raised here, imported from here)
 from sim.metrics import knot_metrics, measured_metrics
+from sim.parts.height_limit import tcp_top_mm
 from sim.parts.workpieces import Workpiece, make_builtin
 from sim.path import PATH_FORMAT, Knot, PathDocument, Pose, segment_slope  # noqa: F401 (PATH_FORMAT re-exported)
 from sim.rig import Rig
@@ -59,8 +60,10 @@ class TeachSession(RigEngine):
         self.on_frame = on_frame
         self.step_mm = config.step_mm
         self._top_mm = self.rig.top_mm
+        # 20 mm above where sensor 1 would switch on the top, but no higher than the TCP gets (quill
+        # up): a part up to highest_surface_mm tall is taught from the default approach too
         self.approach_z_mm = (path.approach_height_mm if path.approach_height_mm is not None
-                              else self._top_mm + tool.sr_mm + 20.0)
+                              else min(self._top_mm + tool.sr_mm + 20.0, tcp_top_mm(COBRA_S600, tool)))
         self.c_wo = workobject_frame(self.start_xy, self.yaw_deg)
         self.p = trans(path.margin_mm, 0.0, self.approach_z_mm)  # P(0), the TCP in the path frame
         self._p_knot = self.p.copy()  # P at the last knot (P(0) before the first)

@@ -30,6 +30,7 @@ from sim.errors import (
     MeshTooLarge,
     PlaybackError,
     UnreachableError,
+    VplusError,
 )
 
 
@@ -50,6 +51,7 @@ STATUS: dict[type[Exception], int] = {
     # the engine
     ContourTeachError: 422,
     ConfigError: 422,
+    VplusError: 422,  # str() names the line and why
     UnreachableError: 422,
     PlaybackError: 422,
     MeshError: 422,

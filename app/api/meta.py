@@ -39,6 +39,8 @@ class SensorPresetOut(Choice):
 class ExportFormatOut(Choice):
     extension: str = Field(description="file name extension of the download, without the dot")
     media_type: str
+    label: str = Field(description="what the page's download menu calls it")
+    fits_path: bool = Field(description="path=fitted applies (lines and arcs instead of the taught staircase)")
 
 
 class UnitOut(Choice):
@@ -119,7 +121,8 @@ def meta(settings: SettingsDep) -> MetaOut:
                                         repeat_sigma_frac=p.repeat_sigma_frac) for p in SENSOR_PRESETS.values()],
         algorithms=[Choice(name=n, summary=s) for n, s in algorithm_summaries().items()],
         playback_modes=[Choice(name=n, summary=s) for n, s in PLAYBACK_MODES.items()],
-        export_formats=[ExportFormatOut(name=f.name, summary=f.summary, extension=f.extension, media_type=f.media_type)
+        export_formats=[ExportFormatOut(name=f.name, summary=f.summary, extension=f.extension, media_type=f.media_type,
+                                        label=f.label, fits_path=f.fits_path)
                         for f in EXPORT_FORMATS.values()],
         ranges=ranges,
         defaults={**TeachConfig().to_dict(), "speed": SessionIn.model_fields["speed"].default},

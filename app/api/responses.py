@@ -140,6 +140,13 @@ class WorkpieceRow(Out):
     length_mm: float
 
 
+class PlaceOffer(Out):
+    """A change a part's warnings suggest: the page's one-click button, sent as PATCH /api/workpieces/{id}."""
+
+    label: str = Field(description="what the button says, e.g. 'Read it in inches (127 × 63.5 × 34.92 mm)'")
+    change: dict[str, Any] = Field(description="the PATCH body: units, up_axis, x_mm, y_mm and/or yaw_deg")
+
+
 class WorkpieceDetail(WorkpieceRow):
     """A part with its faces, placement, warnings and (for uploads) how its file is read."""
 
@@ -150,6 +157,7 @@ class WorkpieceDetail(WorkpieceRow):
     up_axis: str | None = None
     unit_suggestion: dict[str, Any] | None = None
     suggested_placement: PlacementOut | None = None
+    offers: list[PlaceOffer] | None = Field(None, description="the changes the warnings suggest, one click each")
     source: dict[str, Any] | None = None
     created_at: float | None = None
 
