@@ -32,6 +32,7 @@ from sim.errors import (
     MeshTooLarge,
     PlaybackError,
     UnreachableError,
+    VplusError,
 )
 
 
@@ -52,6 +53,7 @@ STATUS: dict[type[Exception], int] = {
     # the engine
     ContourTeachError: 422,
     ConfigError: 422,
+    VplusError: 422,  # str() names the line and why
     UnreachableError: 422,
     PlaybackError: 422,
     MeshError: 422,

@@ -10,14 +10,19 @@ from starlette.concurrency import run_in_threadpool
 
 from app.api.deps import ManagerDep as Manager
 from app.api.deps import StoreDep
-from app.api.errors import BodyTooLarge
+from app.api.errors import BodyTooLarge, RequestInvalid
 from app.api.responses import RESPONSE, ProgramDetail, ProgramPage, ProgramSummary, SessionDetail, download
 from app.auth.roles import NOT_FOUND, Principal, require_role
 from app.sessions.manager import InvalidTransition, json_safe
 from app.sessions.playback_runs import start_playback
 from app.store.database import Program
 from app.store.documents import MAX_DOCUMENT_BYTES, DocumentError, check_document, clean_name, default_name, parse_document
-from app.store.downloads import EXPORT_FORMATS, content_disposition, render
+from app.store.downloads import EXPORT_FORMATS, ExportOptions, content_disposition, render
+from sim.errors import ContourTeachError
+from sim.exports.fitted import PATH_KINDS
+from sim.exports.vplus.importer import document_from_vplus, looks_like_vplus
+from sim.exports.vplus.locations import ToolOffset
+from sim.exports.vplus.writer import DEFAULT_APPROACH_PCT, DEFAULT_SPEED_MMPS
 from sim.playback import PLAYBACK_MODES
 
 router = APIRouter(prefix="/programs", tags=["programs"])
@@ -69,11 +74,13 @@ def _detail(program: Program) -> dict[str, Any]:
 
 @router.post("", status_code=201, response_model=ProgramDetail, **RESPONSE)
 def save(who: Operator, body: SaveIn, store: StoreDep, manager: Manager) -> dict[str, Any]:
-    """Keep a finished teaching session (state "done") as a program."""
+    """Keep a finished teaching session (state "done", or "failed" with a partial document) as a program."""
     session = manager.get(body.session_id)  # SessionNotFound → 404
     if session.kind != "teach":
         raise InvalidTransition(f"session {session.id!r} is a {session.kind} session; only a teaching session is saved as a program")
-    if session.state != "done" or session.document is None:
+    # A run its fault (e.g. the move limit) stopped keeps its knots: they are saved, marked partial.
+    kept = session.state == "done" or (session.state == "failed" and bool((session.document or {}).get("partial")))
+    if not kept or session.document is None:
         hint = ("wait until its state is \"done\"" if session.state in ("created", "running", "paused")
                 else "only a finished run has a program; teach it again")
         raise InvalidTransition(f"session {session.id!r} is {session.state}, not done; {hint}")
@@ -86,15 +93,22 @@ def save(who: Operator, body: SaveIn, store: StoreDep, manager: Manager) -> dict
 
 
 # The body is read by hand (see below), so tell OpenAPI what it is.
-_DOCUMENT_BODY = {"requestBody": {"required": True, "description": "a path document (contour-teach/path@1)",
-                                  "content": {"application/json": {"schema": {"type": "object"}}}}}
+_DOCUMENT_BODY = {"requestBody": {"required": True,
+                                  "description": "a path document (contour-teach/path@1), or a V+ program (.v2 text "
+                                                 "starting with .PROGRAM): its MOVE/MOVES destinations become the knots",
+                                  "content": {"application/json": {"schema": {"type": "object"}},
+                                              "text/plain": {"schema": {"type": "string"}}}}}
 
 
 @router.post("/import", status_code=201, openapi_extra=_DOCUMENT_BODY, response_model=ProgramDetail, **RESPONSE)
-async def import_document(who: Operator, request: Request, store: StoreDep,
-                          name: Annotated[str | None, Query(description="program name; empty = part and knot count")] = None
+async def import_document(who: Operator, request: Request, store: StoreDep, manager: Manager,
+                          name: Annotated[str | None, Query(description="program name; empty = part and knot count "
+                                                                        "(V+: the .PROGRAM name)")] = None,
+                          workpiece: Annotated[str | None, Query(max_length=64, description="V+ only: the part the "
+                                                                 "program runs over (an id from GET /api/workpieces)")] = None,
                           ) -> dict[str, Any]:
-    """Store a path document sent as the JSON body (as downloaded, or from `contour-teach teach --out`)."""
+    """Store a path document sent as the JSON body (as downloaded, or from `contour-teach teach --out`), or a
+    V+ program (.v2), which the interpreter runs on kinematics to find its locations (422 with the line if not)."""
     declared = request.headers.get("content-length")
     if declared is not None and declared.isdigit() and int(declared) > MAX_DOCUMENT_BYTES:
         raise BodyTooLarge(f"the document is {declared} bytes; at most {MAX_DOCUMENT_BYTES} are accepted")
@@ -106,11 +120,38 @@ async def import_document(who: Operator, request: Request, store: StoreDep,
         if size > MAX_DOCUMENT_BYTES:
             raise BodyTooLarge(f"the document is over {MAX_DOCUMENT_BYTES} bytes; that many are accepted at most")
         chunks.append(chunk)
-    doc = parse_document(b"".join(chunks))
-    label = clean_name(name, "name") if name is not None and name.strip() else default_name(doc)
+    raw = b"".join(chunks)
+    if looks_like_vplus(raw):
+        doc, program_name = await run_in_threadpool(_vplus_document, raw, workpiece, manager)
+    else:
+        if workpiece is not None:
+            raise RequestInvalid("workpiece: only for a V+ program; a path document names its own part")
+        program_name = None
+        doc = parse_document(raw)
+    label = (clean_name(name, "name") if name is not None and name.strip()
+             else clean_name(program_name, "name") if program_name else default_name(doc))
     # The store is synchronous (a short transaction); keep the event loop free while it runs.
     program = await run_in_threadpool(store.add, label, doc, None, who.user_id)
     return _detail(program)
+
+
+def _vplus_document(raw: bytes, workpiece: str | None, manager: Any) -> tuple[dict[str, Any], str]:
+    """A .v2 body as a checked path document and its program name (VplusError → 422 with the line)."""
+    try:
+        text = raw.decode("ascii")
+    except UnicodeDecodeError as exc:
+        raise RequestInvalid(f"byte {exc.start} of the V+ program is not ASCII; a V+ program is ASCII text") from None
+    placed = None
+    if workpiece is not None:
+        known = manager.lookup_workpiece(workpiece)
+        if known is None:
+            raise RequestInvalid(f"workpiece: {workpiece!r} is not a part here; GET /api/workpieces lists them")
+        placed = known.describe()
+    imported = document_from_vplus(text, placed)
+    try:
+        return check_document(imported.document), imported.name
+    except DocumentError as exc:
+        raise DocumentError(f"the V+ program's locations make no path document: {exc}") from None
 
 
 @router.get("", dependencies=[Depends(require_role("viewer"))], response_model=ProgramPage, **RESPONSE)
@@ -142,10 +183,34 @@ def delete(program_id: str, store: StoreDep) -> Response:
                 g.summary for g in EXPORT_FORMATS.values() if g.media_type == f.media_type) for f in EXPORT_FORMATS.values()}))
 def export(program_id: str, store: StoreDep,
            format: Annotated[Literal[tuple(EXPORT_FORMATS)], Query(description="; ".join(
-               f"{f.name}: {f.summary}" for f in EXPORT_FORMATS.values()))] = "json") -> Response:
-    """The program as a download: the path document, one CSV row per knot, or a V+ program."""
+               f"{f.name}: {f.summary}" for f in EXPORT_FORMATS.values()))] = "json",
+           path: Annotated[Literal[PATH_KINDS], Query(description="knots: as taught; fitted: lines and arcs "
+                                                      "within tol_mm, resampled every spacing_mm (not urdf)")] = "knots",
+           tol_mm: Annotated[float | None, Query(ge=0.01, le=10, description="fitted: rms tolerance [mm] (default SDD / 2)")] = None,
+           spacing_mm: Annotated[float | None, Query(ge=0.1, le=50, description="fitted: spacing of the points [mm] "
+                                                                                "(default the taught step)")] = None,
+           tool_x_mm: Annotated[float | None, Query(ge=-300, le=300, description="V+: a playback tool's TCP x in the "
+                                                                                "flange frame [mm] (default: the teaching tool)")] = None,
+           tool_y_mm: Annotated[float | None, Query(ge=-300, le=300, description="V+: playback tool y [mm]")] = None,
+           tool_z_mm: Annotated[float | None, Query(ge=-300, le=300, description="V+: playback tool z, down the quill [mm]")] = None,
+           tool_roll_deg: Annotated[float | None, Query(ge=-360, le=360, description="V+: playback tool roll [deg]")] = None,
+           speed_mmps: Annotated[float, Query(gt=0, le=2000, description="V+: contour speed at the TCP [mm/s]")] = DEFAULT_SPEED_MMPS,
+           approach_pct: Annotated[float, Query(gt=0, le=100, description="V+: approach and retreat speed [%]")] = DEFAULT_APPROACH_PCT,
+           speed_pct: Annotated[float, Query(ge=1, le=100, description="ROS 2: playback speed of the timing [%]")] = 100.0,
+           ) -> Response:
+    """The program as a download in one of the export formats (GET /api/meta lists them), with its file name and media type."""
     program = store.get(program_id)
-    download = render(program.document, format, program.name)
+    tool_given = [v for v in (tool_x_mm, tool_y_mm, tool_z_mm, tool_roll_deg) if v is not None]
+    tool = (ToolOffset(tool_x_mm or 0.0, tool_y_mm or 0.0, tool_z_mm or 0.0, tool_roll_deg or 0.0)
+            if tool_given else None)
+    options = ExportOptions(path=path, tol_mm=tol_mm, spacing_mm=spacing_mm, tool=tool, speed_mmps=speed_mmps,
+                            approach_pct=approach_pct, speed_pct=speed_pct)
+    try:
+        download = render(program.document, format, program.name, options)
+    except ContourTeachError:
+        raise  # ConfigError (a tool out of range), UnreachableError: the table answers, naming the field
+    except ValueError as exc:  # a path too short to fit
+        raise RequestInvalid(str(exc)) from None
     return Response(download.text, media_type=download.media_type,
                     headers={"Content-Disposition": content_disposition(download.filename)})
 

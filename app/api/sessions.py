@@ -17,7 +17,7 @@ from app.api.responses import RESPONSE, SessionDetail, SessionStatus, SessionSum
 from app.auth.roles import require_role
 from app.sessions.manager import TERMINAL_STATES
 from sim.algorithms import ALGORITHMS, algorithm_summaries
-from sim.config import SENSOR_PRESETS
+from sim.config import MAX_MOVES_RANGE, SENSOR_PRESETS
 
 router = APIRouter(prefix="/sessions", tags=["sessions"])
 
@@ -54,7 +54,11 @@ class PathIn(BaseModel):
     margin_mm: float | None = Field(None, ge=0, le=100, description="safety margin at both ends [mm]")
     step_mm: float | None = Field(None, gt=0, le=100, description="step length; empty = SDD [mm]")
     approach_height_mm: float | None = Field(None, gt=0, le=1000, description="TCP height where the approach starts [mm]")
-    max_steps: int | None = Field(None, ge=1, le=100_000, description="moves before the session gives up")
+    max_moves: int | None = Field(None, ge=MAX_MOVES_RANGE[0], le=MAX_MOVES_RANGE[1],
+                                  description="moves before the run stops and keeps the knots it has (partial); "
+                                              "empty = scaled to the contour's length, the step and the algorithm")
+    max_steps: int | None = Field(None, ge=MAX_MOVES_RANGE[0], le=MAX_MOVES_RANGE[1], deprecated=True,
+                                  description="the old name of max_moves (read as it)")
 
 
 class PlacementIn(BaseModel):
