@@ -52,7 +52,7 @@ def _part_source(app: FastAPI, wid: str):
         return None
     if found.kind == "upload":
         return app.state.library.source(wid)
-    return PartSource.builtin(wid, found.placement)
+    return PartSource.builtin(wid, found.placement, name=found.name)
 
 
 def create_app(settings: Settings | None = None) -> FastAPI:

@@ -175,8 +175,9 @@ def run_study(args: argparse.Namespace) -> int:
                   f"{row.get('moves') or 0:6d}  {row['fault'] or ''}", flush=True)
         if verbose and (progress.elapsed_s - last_line[0] >= 1.0 or progress.done == progress.total):
             last_line[0] = progress.elapsed_s
-            print(f"\r{progress.line()}", end="\n" if progress.done == progress.total else "", file=sys.stderr,
-                  flush=True)
+            tty = sys.stderr.isatty()  # a terminal gets one line redrawn; a log file a line each time
+            print(f"\r{progress.line()}" if tty else progress.line(),
+                  end="\n" if progress.done == progress.total or not tty else "", file=sys.stderr, flush=True)
 
     stop = threading.Event()
     interrupted = False

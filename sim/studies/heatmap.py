@@ -19,6 +19,7 @@ def heatmap_png(rows: list[dict[str, Any]], metric: str) -> bytes:
     Colours share one scale within a part (brighter = better), so the best choice of the part stands
     out across its panels; a red frame marks it. Grey cells: a replicate faulted."""
     from matplotlib.figure import Figure  # no pyplot: thread-safe inside the web server
+    from matplotlib.colors import LogNorm, Normalize
     from matplotlib.patches import Rectangle
 
     found = cells(rows, metric)
@@ -54,11 +55,14 @@ def heatmap_png(rows: list[dict[str, Any]], metric: str) -> bytes:
         if hi <= lo:
             hi = lo + 1e-9
         top = best.get(part)
+        # Errors that span decades (edge_search's 0.001 mm^2 beside Table 1's 30 mm^2) on a log scale,
+        # or every good cell would share one colour; the cell texts keep the values.
+        log = lo > 0 and hi / lo > 100
+        norm = LogNorm(vmin=lo, vmax=hi) if log else Normalize(vmin=lo, vmax=hi)
         for j, (other, g) in enumerate(zip(others, grids)):
             ax = axes[i, j]
             ax.set_facecolor("0.8")
-            im = ax.imshow(np.ma.masked_invalid(g), cmap=cmap_name, vmin=lo, vmax=hi, aspect="auto",
-                           origin="lower")
+            im = ax.imshow(np.ma.masked_invalid(g), cmap=cmap_name, norm=norm, aspect="auto", origin="lower")
             ax.set_xticks(range(len(dxs)), [f"{v:g}" for v in dxs], fontsize=7)
             ax.set_yticks(range(len(sdds)), [f"{v:g}" for v in sdds], fontsize=7)
             if i == nrows - 1:
@@ -72,7 +76,7 @@ def heatmap_png(rows: list[dict[str, Any]], metric: str) -> bytes:
                 for b in range(len(dxs)):
                     v = g[a, b]
                     if len(sdds) * len(dxs) <= 64:
-                        t = (v - lo) / (hi - lo) if math.isfinite(v) else 0.0
+                        t = float(norm(v)) if math.isfinite(v) else 0.0
                         bright = not math.isfinite(v) or (t < 0.5 if minimise else t > 0.5)
                         ax.text(b, a, "x" if not math.isfinite(v) else f"{v:.3g}", ha="center", va="center",
                                 fontsize=6, color="black" if bright else "white")

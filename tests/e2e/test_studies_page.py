@@ -15,6 +15,9 @@ def test_a_study_watched_to_the_end_with_its_heatmap(base_url, browser, tmp_path
     problems: list[str] = []
     page.on("pageerror", lambda e: problems.append(f"page error: {e}"))
     page.on("response", lambda r: problems.append(f"{r.status} {r.url}") if r.status >= 400 else None)
+    # The 3D view is test_page's to check; here it would only compete for the CPU (swiftshader WebGL in
+    # the page's own renderer), so its iframe loads nothing. Opening a run is checked through the page's state.
+    page.route("**/viser/**", lambda route: route.abort())
     page.goto(base_url + "/")
     page.wait_for_selector("#studies[data-ready='1']")
     for box in page.query_selector_all("#study-parts input"):
@@ -30,7 +33,7 @@ def test_a_study_watched_to_the_end_with_its_heatmap(base_url, browser, tmp_path
     assert width > 300
     best = page.query_selector_all("#study-best tbody tr")
     assert len(best) == 2
-    semi = next(r for r in best if "Semicircle" in r.text_content())
+    semi = next(r for r in best if "semicircle" in r.text_content().lower())
     assert semi.query_selector_all("td")[2].text_content() == "5.00"  # DX 5 mm is best on the semicircle
     shot = page.locator("#studies").screenshot(path=str(tmp_path / "studies.png"))
     spread, colours = _image_stats(page.locator("#study-heatmap").screenshot())
