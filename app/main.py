@@ -56,17 +56,16 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         app.state.library = WorkpieceLibrary(cfg.data_dir)
         app.state.workpieces.update(app.state.library.load_all())
         app.state.defaults = _as_dict(TeachConfig.from_dict({}))
-        viewer = Viewer(port=cfg.viser_port)
-        app.state.viewer = viewer
         # A first visitor sees the arm at home over the paper's part, not an empty scene.
-        viewer.preview(app.state.workpieces["semicircle"])
+        viewer = Viewer(default_workpiece=app.state.workpieces["semicircle"], port=cfg.viser_port)
+        app.state.viewer = viewer
         app.state.sessions = SessionManager(
             max_sessions=cfg.max_sessions,
             keep_finished=cfg.keep_finished_sessions,
             workpiece_ids=list(app.state.workpieces),
             frame_sink=viewer.push_frame,
             frame_hz=cfg.viewer_hz,
-            on_start=viewer.show,
+            on_start=viewer.on_start,
             workpiece_lookup=app.state.workpieces.get,  # the live catalogue: uploads appear and go
         )
         try:

@@ -9,6 +9,15 @@ let current = null;      // id of the session this page follows (and its viewer 
 let currentState = null;
 let events = null;       // EventSource of the current session
 let plots = [];
+let liveKnots = [];      // the knots of the followed session so far, for the live plots
+let liveTruth = null;    // its true contour (s_mm, z_mm), from the session's detail
+let plotTimer = null;
+
+// This page's own 3D view: the server draws into it only what this page chose (its session or
+// previewed part), whatever other pages watch. getRandomValues, not randomUUID: the latter needs
+// a secure context, and the app is served over plain http on a lab network.
+const VIEW_ID = Array.from(crypto.getRandomValues(new Uint8Array(12)), (b) => b.toString(16).padStart(2, "0")).join("");
+const viewQuery = (sep = "?") => `${sep}view=${VIEW_ID}`;
 
 // --- API ---------------------------------------------------------------------------------------
 
@@ -159,6 +168,8 @@ function updateButtons() {
 function follow(id) {
   if (events) { events.close(); events = null; }
   current = id;
+  liveKnots = [];
+  liveTruth = null;
   const es = new EventSource(`/api/sessions/${id}/events`);
   events = es;
   es.addEventListener("status", (e) => applyStatus(JSON.parse(e.data)));
@@ -166,6 +177,9 @@ function follow(id) {
     const k = JSON.parse(e.data).knot;
     const el = $("knot-count");
     el.textContent = String(Math.max(Number(el.textContent) || 0, k.i + 1));
+    if (id !== current) return;
+    if (!liveKnots.some((q) => q.i === k.i)) liveKnots.push(k);
+    plotSoon();
   });
   es.addEventListener("end", () => {
     es.close();
@@ -188,7 +202,14 @@ async function loadDetail(id) {
     if (id !== current) return;
     applyStatus(d);
     $("knot-count").textContent = d.knots.length;
-    if (d.state === "done" || d.state === "failed" || d.state === "stopped") renderResults(d);
+    liveTruth = d.true_contour_mm;
+    // Knots that came by the event stream meanwhile stay; the detail fills in any before it.
+    const seen = new Set(d.knots.map((k) => k.i));
+    liveKnots = d.knots.concat(liveKnots.filter((k) => !seen.has(k.i)));
+    const finished = d.state === "done" || d.state === "failed" || d.state === "stopped";
+    if (finished) liveKnots = d.knots; // the final document's knots
+    drawPlots(liveTruth, liveKnots, d.state);
+    if (finished) renderResults(d);
   } catch (e) {
     showError(e.message);
   }
@@ -213,38 +234,95 @@ function renderResults(d) {
   $("follow-std").textContent = fmt(f.std_mm);
   $("follow-max").textContent = fmt(f.max_abs_mm);
   $("follow-span").textContent = fmt(f.span_mm, 1);
-  drawPlots(d);
 }
 
-function drawPlots(d) {
+// --- live plots --------------------------------------------------------------------------------
+
+// At most 4 redraws a second however fast knots come (speed 0 sends hundreds in a burst).
+function plotSoon() {
+  if (plotTimer) return;
+  plotTimer = setTimeout(() => {
+    plotTimer = null;
+    if (liveTruth) drawPlots(liveTruth, liveKnots, currentState);
+  }, 250);
+}
+
+// A knot the algorithm placed without switching a sensor on the part (`measured: false`) is drawn
+// apart: it is not a measurement of the contour.
+const isMeasured = (k) => k.measured !== false;
+
+function plotData(truth, knots) {
+  const sorted = knots.slice().sort((a, b) => a.s_mm - b.s_mm);
+  const ks = sorted.map((k) => k.s_mm);
+  const traced = sorted.map((k) => (isMeasured(k) ? k.surface_z_mm : null));
+  const guessed = sorted.map((k) => (isMeasured(k) ? null : k.surface_z_mm));
+  const errs = sorted.map((k) => (isMeasured(k) ? k.error_mm : null));
+  const errsGuessed = sorted.map((k) => (isMeasured(k) ? null : k.error_mm));
+  const t = truth || { s_mm: [], z_mm: [] };
+  return {
+    contour: uPlot.join([[t.s_mm, t.z_mm], [ks, traced], [ks, guessed]]),
+    error: [ks, errs, errsGuessed],
+  };
+}
+
+function drawPlots(truth, knots, state) {
+  $("live-plots").hidden = false;
+  $("plots-state").textContent = LIVE.includes(state) ? `(${knots.length} knots so far)` : `(${knots.length} knots)`;
+  const data = plotData(truth, knots);
+  if (plots.length === 2) { // the same charts, new data: no flicker while the session runs
+    plots[0].setData(data.contour);
+    plots[1].setData(data.error);
+    return;
+  }
   plots.forEach((p) => p.destroy());
   plots = [];
   const width = Math.min(620, Math.max(320, (document.body.clientWidth - 80) / 2));
-  const knots = d.knots || [];
-  const ks = knots.map((k) => k.s_mm);
-  const traced = knots.map((k) => k.surface_z_mm);
-  const errs = knots.map((k) => k.error_mm);
-  const truth = d.true_contour_mm || { s_mm: [], z_mm: [] };
   const axes = (ylabel) => [
     { label: "s along the path [mm]" },
     { label: ylabel },
   ];
-  const joined = uPlot.join([[truth.s_mm, truth.z_mm], [ks, traced]]);
+  const unmeasured = { stroke: "#8a8f99", width: 0, points: { show: true, size: 7, fill: "#fff", stroke: "#8a8f99" } };
   plots.push(new uPlot({
     width, height: 280, scales: { x: { time: false } }, axes: axes("height [mm]"),
     series: [
       {},
       { label: "true geometry w", stroke: "#2f6fed", width: 2, spanGaps: true, points: { show: false } },
       { label: "traced z", stroke: "#f07c00", width: 1.5, spanGaps: true, points: { show: true, size: 6, fill: "#f07c00" } },
+      { label: "not measured", ...unmeasured },
     ],
-  }, joined, $("plot-contour")));
+  }, data.contour, $("plot-contour")));
   plots.push(new uPlot({
     width, height: 280, scales: { x: { time: false } }, axes: axes("ε [mm]"),
     series: [
       {},
-      { label: "ε = w − z", stroke: "#c0392b", width: 1.5, points: { show: true, size: 6, fill: "#c0392b" } },
+      { label: "ε = w − z", stroke: "#c0392b", width: 1.5, spanGaps: true, points: { show: true, size: 6, fill: "#c0392b" } },
+      { label: "not measured", ...unmeasured },
     ],
-  }, [ks, errs], $("plot-error")));
+  }, data.error, $("plot-error")));
+}
+
+// --- the 3D view's camera ----------------------------------------------------------------------
+
+async function setCamera(body) {
+  try {
+    const st = await api("POST", `/api/viewer/camera${viewQuery()}`, body);
+    document.querySelectorAll("#camera-bar .preset").forEach((b) => {
+      b.setAttribute("aria-pressed", String(b.dataset.preset === st.preset));
+    });
+    $("follow-tool").checked = st.follow;
+  } catch (e) {
+    showError(e.message);
+  }
+}
+
+function initViewer() {
+  const ws = `${location.protocol === "https:" ? "wss" : "ws"}://${location.host}/viser/ws/${VIEW_ID}`;
+  $("viewer-frame").src = `/viser/?websocket=${encodeURIComponent(ws)}`;
+  $("viewer-frame").dataset.view = VIEW_ID;
+  document.querySelectorAll("#camera-bar .preset").forEach((b) => {
+    b.onclick = () => setCamera({ preset: b.dataset.preset });
+  });
+  $("follow-tool").onchange = () => setCamera({ follow: $("follow-tool").checked });
 }
 
 // --- sessions list -----------------------------------------------------------------------------
@@ -287,7 +365,7 @@ async function refreshList() {
 async function select(id) {
   showError("");
   try {
-    await api("POST", `/api/sessions/${id}/view`);
+    await api("POST", `/api/sessions/${id}/view${viewQuery()}`);
     $("results").hidden = true;
     follow(id);
     await loadDetail(id);
@@ -325,7 +403,9 @@ async function startSession(ev) {
     current = created.id;
     applyStatus(created);
     follow(created.id);
+    await api("POST", `/api/sessions/${created.id}/view${viewQuery()}`); // this page's view shows it
     await api("POST", `/api/sessions/${created.id}/start`);
+    loadDetail(created.id); // the true contour for the live plots
     refreshList();
   } catch (e) {
     showError(e.message);
@@ -346,6 +426,7 @@ function control(action) {
 }
 
 async function init() {
+  initViewer();
   $("params").addEventListener("submit", startSession);
   $("btn-pause").onclick = control("pause");
   $("btn-resume").onclick = control("resume");
@@ -370,6 +451,6 @@ async function init() {
 }
 
 // For static/programs.js: which session the page follows, and following another (a playback).
-window.contourTeach = { current: () => current, select: (id) => select(id) };
+window.contourTeach = { current: () => current, select: (id) => select(id), viewQuery };
 
 init();

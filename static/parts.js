@@ -105,7 +105,7 @@ async function preview() {
   if (start) body.start_mm = start;
   if (end) body.end_mm = end;
   try {
-    await api("POST", `/api/workpieces/${id}/preview`, body);
+    await api("POST", `/api/workpieces/${id}/preview${viewQuery()}`, body); // this page's view only
   } catch (e) {
     showError(e.message);
   }
@@ -173,7 +173,7 @@ function upload() {
 async function startPicking() {
   showError("");
   try {
-    pickAfter = (await api("GET", "/api/viewer/picks?after=0")).last;
+    pickAfter = (await api("GET", `/api/viewer/picks?after=0${viewQuery("&")}`)).last;
   } catch (e) {
     showError(e.message);
     return;
@@ -194,7 +194,7 @@ async function pollPicks() {
   pickPolling = true;
   let got;
   try {
-    got = await api("GET", `/api/viewer/picks?after=${pickAfter}`);
+    got = await api("GET", `/api/viewer/picks?after=${pickAfter}${viewQuery("&")}`);
   } catch (e) {
     return; // the next poll tries again
   } finally {

@@ -318,8 +318,8 @@ def test_preview_and_picks(client):
     viewer = client.app.state.viewer
     wp = client.app.state.workpieces[up["id"]]
     # a click straight down onto the groove's floor, as viser reports it (ray in metres)
-    viewer._on_pick(wp, SimpleNamespace(ray_origin=(0.40, 0.0, 1.0), ray_direction=(0.0, 0.0, -1.0)))
-    viewer._on_pick(wp, SimpleNamespace(ray_origin=(0.40, 0.0, 1.0), ray_direction=(0.0, 0.0, 1.0)))  # misses
+    viewer._on_pick("default", wp, SimpleNamespace(ray_origin=(0.40, 0.0, 1.0), ray_direction=(0.0, 0.0, -1.0)))
+    viewer._on_pick("default", wp, SimpleNamespace(ray_origin=(0.40, 0.0, 1.0), ray_direction=(0.0, 0.0, 1.0)))  # misses
     got = client.get("/api/viewer/picks").json()
     assert got["last"] == 1 and len(got["items"]) == 1
     pick = got["items"][0]

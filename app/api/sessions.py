@@ -10,7 +10,9 @@ from fastapi import APIRouter, Depends, Request, Response
 from fastapi.sse import EventSourceResponse, ServerSentEvent
 from pydantic import BaseModel, ConfigDict, Field
 
+from app.api.viewer import ViewParam
 from app.sessions.manager import TERMINAL_STATES, ManagedSession, SessionManager
+from app.viewer.view_ids import DEFAULT_VIEW
 
 router = APIRouter(prefix="/sessions", tags=["sessions"])
 
@@ -137,11 +139,17 @@ def stop(session: Session) -> dict[str, Any]:
     return session.status()
 
 
-@router.post("/{session_id}/view")
-def view(session: Session, request: Request) -> dict[str, Any]:
-    """Make the shared 3D viewer show this session."""
-    request.app.state.viewer.show(session)
-    return {"id": session.id, "viewing": True}
+class Viewing(BaseModel):
+    id: str = Field(description="the session now shown")
+    view: str = Field(description="the page's view that shows it")
+    viewing: bool = True
+
+
+@router.post("/{session_id}/view", response_model=Viewing)
+def view(session: Session, request: Request, view: ViewParam = DEFAULT_VIEW) -> Viewing:
+    """Show this session in one page's 3D view (`view`, the page's own id); other pages keep theirs."""
+    request.app.state.viewer.show(view, session)
+    return Viewing(id=session.id, view=view)
 
 
 @router.get("/{session_id}/events", response_class=EventSourceResponse)

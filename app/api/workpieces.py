@@ -15,11 +15,13 @@ from starlette.concurrency import run_in_threadpool
 from starlette.datastructures import UploadFile
 from starlette.formparsers import MultiPartException, MultiPartParser
 
+from app.api.viewer import ViewParam
 from app.store.documents import DocumentError, clean_name
 from app.store.downloads import content_disposition, safe_filename
 from app.sessions.manager import LIVE_STATES
 from app.store.database import Program
 from sim.config import ConfigError, Placement
+from app.viewer.view_ids import DEFAULT_VIEW
 from sim.parts.user_mesh import FILE_TYPES, UNITS_TO_MM, MeshError, load_user_mesh
 
 router = APIRouter(prefix="/workpieces", tags=["workpieces"])
@@ -264,6 +266,7 @@ def delete_workpiece(workpiece_id: str, request: Request) -> dict[str, Any]:
         kept = int(db.exec(select(func.count()).select_from(Program).where(Program.workpiece_id == workpiece_id)).one())
     request.app.state.workpieces.pop(workpiece_id, None)
     tomb = request.app.state.library.delete(workpiece_id, kept)
+    request.app.state.viewer.forget_workpiece(workpiece_id)  # its mesh leaves every page's view
     return {"id": workpiece_id, "name": tomb["name"], "deleted": True, "programs_kept": kept}
 
 
@@ -274,9 +277,10 @@ class PreviewIn(BaseModel):
 
 
 @router.post("/{workpiece_id}/preview")
-def preview(workpiece_id: str, request: Request, body: PreviewIn | None = None) -> dict[str, Any]:
-    """Show the part (and the line to teach) in the 3D viewer without a session; clicks on it become picks."""
+def preview(workpiece_id: str, request: Request, body: PreviewIn | None = None,
+            view: ViewParam = DEFAULT_VIEW) -> dict[str, Any]:
+    """Show the part (and the line to teach) in one page's 3D view (`view`) without a session; clicks on it become picks."""
     wp = _find(request, workpiece_id)
     body = body or PreviewIn()
-    request.app.state.viewer.preview(wp, body.start_mm, body.end_mm)
+    request.app.state.viewer.preview(view, wp, body.start_mm, body.end_mm)
     return {"id": wp.id, "previewing": True}

@@ -1,4 +1,4 @@
-"""Same-origin access to the loopback viser server: its client page at /viser/, its websocket at /viser."""
+"""Same-origin access to the loopback viser server: its client page at /viser/, each page's websocket at /viser/ws/<view>."""
 
 from __future__ import annotations
 
@@ -11,6 +11,8 @@ import websockets
 from fastapi import APIRouter, Request, WebSocket, WebSocketDisconnect
 from fastapi.responses import FileResponse, RedirectResponse
 from websockets.exceptions import ConnectionClosed
+
+from app.viewer.view_ids import DEFAULT_VIEW, VIEW_ID_RE
 
 log = logging.getLogger(__name__)
 
@@ -34,15 +36,41 @@ def viser_client() -> FileResponse:
     return FileResponse(_VISER_CLIENT, media_type="text/html; charset=utf-8")
 
 
+async def admit(ws: WebSocket, view_id: str) -> str | None:
+    """The one place a viewer connection is accepted or refused: None to accept, else the reason to close with.
+
+    Checks added here (who may watch) apply to every viewer websocket."""
+    if view_id != DEFAULT_VIEW and not VIEW_ID_RE.match(view_id):
+        return "not a view id"
+    return None
+
+
 @router.websocket("/viser")
 async def viser_socket(ws: WebSocket) -> None:
-    """Pipe frames both ways between the browser and viser on 127.0.0.1, keeping viser's subprotocol."""
+    """A bare /viser/ page (no view id): the default view, which follows the session started last."""
+    await _pipe(ws, DEFAULT_VIEW)
+
+
+@router.websocket("/viser/ws/{view_id}")
+async def viser_view_socket(ws: WebSocket, view_id: str) -> None:
+    """One page's viewer: its iframe loads /viser/?websocket=<this URL>, so viser draws that page's view."""
+    await _pipe(ws, view_id)
+
+
+async def _pipe(ws: WebSocket, view_id: str) -> None:
+    """Pipe frames both ways between the browser and viser on 127.0.0.1, keeping viser's subprotocol.
+
+    The upstream path /view/<id> is how the viewer matches the new viser client to its page."""
+    refused = await admit(ws, view_id)
+    if refused is not None:
+        await ws.close(code=1008, reason=refused)
+        return
     port = ws.app.state.viewer.port
     offered = [p.strip() for p in ws.headers.get("sec-websocket-protocol", "").split(",") if p.strip()]
     protocol = next((p for p in offered if p.startswith("viser-v")), None)
     try:
         upstream = await websockets.connect(
-            f"ws://127.0.0.1:{port}",
+            f"ws://127.0.0.1:{port}/view/{view_id}",
             subprotocols=[protocol] if protocol else None,
             max_size=WS_MAX_SIZE,
             compression=None,

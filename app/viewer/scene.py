@@ -1,4 +1,4 @@
-"""The 3D viewer: one loopback viser server showing one teaching session (the only module importing viser).
+"""The 3D viewer: one loopback viser server, one view per page, each showing its own session (the only viser user).
 
 Why not `mjviser` (PyPI 0.0.14, by the mjlab authors)? It exists and converts a whole MjModel,
 but we chose a small converter of our own:
@@ -21,7 +21,8 @@ from __future__ import annotations
 import logging
 import threading
 import time
-from collections import deque
+import weakref
+from collections import OrderedDict, deque
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -31,6 +32,8 @@ import trimesh
 import viser
 
 from app.parts.geometry import line_of, ray_mesh_hit_mm, true_contour_mm
+from app.viewer.camera import PRESETS, CameraPose, frame_work
+from app.viewer.view_ids import DEFAULT_VIEW, VIEW_ID_RE, check_view_id
 from sim.robot import GROUP_TABLE, TCP_SITE, build_scene, home_data
 
 log = logging.getLogger(__name__)
@@ -40,6 +43,7 @@ MM = 1e-3  # metres per millimetre
 _BEAM_ON = np.array([40, 200, 60], dtype=np.uint8)
 _BEAM_OFF = np.array([200, 60, 50], dtype=np.uint8)
 _KNOT_COLOR = (255, 170, 0)
+_UNMEASURED_COLOR = (150, 150, 165)  # knots interpolated or guessed, not switched on the part
 _TRACE_COLOR = (255, 120, 0)
 _TRUE_COLOR = (40, 110, 255)
 _WORKPIECE_COLOR = (170, 175, 185)
@@ -47,11 +51,6 @@ _PICK_COLOR = (220, 30, 200)
 _MAX_PICKS = 100  # clicks kept for GET /api/viewer/picks
 # sim.robot's groups: 0 robot visual, 1 robot collision, 2 table, 3 workpiece (drawn from its trimesh).
 _VISUAL_GROUPS = (0, GROUP_TABLE)
-# The initial camera [m, rad]: the whole arm with the part (built-ins at x = 400 mm) in front of it.
-# A narrow lens from further away: viser's default 75 deg makes the near arm loom over the part.
-CAMERA_POSITION_M = (1.05, -0.78, 0.62)
-CAMERA_LOOK_AT_M = (0.30, 0.02, 0.12)
-CAMERA_FOV_RAD = 0.7  # ~40 deg
 
 
 # --- pure conversion (no server) ----------------------------------------------------------------
@@ -174,6 +173,12 @@ def knot_points_mm(knots: list[dict]) -> tuple[np.ndarray, np.ndarray]:
     return tcp, traced
 
 
+def knot_colors(knots: list[dict]) -> np.ndarray:
+    """(n, 3) RGB per knot: a knot the algorithm did not measure (`measured: false`) is drawn apart from measured ones."""
+    measured = np.array([k.get("measured", True) is not False for k in knots], dtype=bool)
+    return np.where(measured[:, None], np.array(_KNOT_COLOR, np.uint8), np.array(_UNMEASURED_COLOR, np.uint8))
+
+
 def _segments(points: np.ndarray) -> np.ndarray:
     """A polyline (n, 3) as viser line segments (n-1, 2, 3); a degenerate segment when n < 2."""
     if len(points) < 2:
@@ -182,239 +187,485 @@ def _segments(points: np.ndarray) -> np.ndarray:
     return np.stack([points[:-1], points[1:]], axis=1).astype(np.float32)
 
 
+# --- what a view draws of an engine, copied in the engine's own thread ----------------------------
+
+
+@dataclass(frozen=True)
+class Pose:
+    """One instant of an engine [m], copied in its worker thread so request threads never read MjData."""
+
+    model: Any  # the MjModel the arm is drawn from (compared by signature, never stepped here)
+    xpos: np.ndarray
+    xquat: np.ndarray
+    tcp_m: np.ndarray | None
+    tcp_wxyz: np.ndarray | None
+    beams_m: np.ndarray  # (sensors, 2, 3)
+    beams_on: tuple[bool, ...]
+
+
+def take_pose(model: mujoco.MjModel, data: mujoco.MjData, beams_mm: list | None = None) -> Pose:
+    """Copy what the viewer draws out of `data` (call it in the thread that steps `data`)."""
+    sid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, TCP_SITE)
+    tcp = wxyz = None
+    if sid >= 0:
+        tcp = data.site_xpos[sid].copy()
+        wxyz = np.zeros(4)
+        mujoco.mju_mat2Quat(wxyz, data.site_xmat[sid])
+    beams = beams_mm or []
+    pts = np.array([[b[0], b[1]] for b in beams], dtype=np.float32).reshape(-1, 2, 3) * MM
+    return Pose(model, data.xpos.copy(), data.xquat.copy(), tcp, wxyz, pts, tuple(bool(b[2]) for b in beams))
+
+
+# --- one page's view ----------------------------------------------------------------------------
+
+MAX_VIEWS = 256  # views remembered; the least recently used one without a browser is forgotten past it
+_FOLLOW_MIN_MOVE_M = 0.0005  # follow-the-tool moves the camera only past half a millimetre
+
+
+@dataclass
+class ClientNodes:
+    """The scene nodes of one connected browser (client-scoped: no other page receives them)."""
+
+    client: Any
+    signature: tuple | None = None
+    bodies: list[tuple[int, Any]] = field(default_factory=list)  # moving bodies, posed every frame
+    statics: list[Any] = field(default_factory=list)
+    workpiece_key: str | None = None
+    workpiece: Any = None
+    knot_count: int = -1
+    beam_states: tuple | None = None
+    tcp_site_known: bool = False
+    beams: Any = None
+    true_contour: Any = None
+    trace: Any = None
+    knots: Any = None
+    tcp: Any = None
+    picks: Any = None
+
+
+@dataclass
+class View:
+    """What one page chose to see (a session, or a part previewed), its camera, and the browsers showing it."""
+
+    id: str
+    session: Any = None  # weakref.ref to a ManagedSession, or None while previewing
+    session_id: str | None = None
+    workpiece: Any = None
+    line_mm: tuple = ((0.0, 0.0), 0.0, 1.0)  # start (x, y), yaw_deg, length_mm
+    contour_m: np.ndarray = field(default_factory=lambda: np.zeros((0, 3), np.float32))
+    knots: list = field(default_factory=list)
+    preset: str = "3d"
+    follow: bool = False
+    camera: CameraPose | None = None
+    clients: dict[int, ClientNodes] = field(default_factory=dict)
+    picks: deque = field(default_factory=lambda: deque(maxlen=_MAX_PICKS))
+    frames_sent: int = 0
+    lock: Any = field(default_factory=threading.RLock)
+
+    def describe(self) -> dict[str, Any]:
+        """What the server draws for this view (GET /api/viewer/views/{id})."""
+        with self.lock:
+            nodes = next(iter(self.clients.values()), None)
+            return {
+                "view": self.id,
+                "session_id": self.session_id,
+                "workpiece_id": getattr(self.workpiece, "id", None),
+                "clients": len(self.clients),
+                "preset": self.preset,
+                "follow": self.follow,
+                "knots_drawn": max(nodes.knot_count, 0) if nodes else 0,
+                "frames_sent": self.frames_sent,
+                "camera": None if self.camera is None else {
+                    "position_mm": [round(v / MM, 1) for v in self.camera.position_m],
+                    "look_at_mm": [round(v / MM, 1) for v in self.camera.look_at_m],
+                },
+            }
+
+
 # --- the live server ----------------------------------------------------------------------------
 
 
 class Viewer:
-    """One ViserServer on 127.0.0.1 (free port) whose scene follows the session chosen last.
+    """One ViserServer on 127.0.0.1 (free port); every page has its own View, drawn into its own clients.
 
-    Nodes are built once (arm per model signature, workpiece per id) and afterwards only their
-    position/wxyz/points/colours change, batched in `server.atomic()`.
+    A page's viewer iframe connects through the app's proxy at /viser/ws/<view id>; the proxy opens
+    the upstream connection at the path /view/<view id>, which is how a viser client is matched to
+    its page (viser's connect callback carries no URL). Nodes are built once per client and then only
+    moved, batched in `client.atomic()`; nothing is added to the shared scene, so a fresh client
+    receives what its own view shows and no history of other pages' parts.
     """
 
-    def __init__(self, port: int = 0):
+    def __init__(self, default_workpiece: Any, port: int = 0):
         # Loopback only: viser has no auth and no origin check; the app proxies it same-origin.
         self.server = viser.ViserServer(host="127.0.0.1", port=port, verbose=False)
         self.port = self.server.get_port()
-        self._lock = threading.RLock()
-        self._shown_id: str | None = None
-        self._signature: tuple | None = None
-        self._body_nodes: list[tuple[int, Any]] = []  # moving bodies, posed every frame
-        self._static_nodes: list[Any] = []
-        self._beam_states: tuple | None = None
-        self._tcp_site: int | None = None
-        self._workpiece_nodes: dict[str, Any] = {}
-        self._knot_count = -1
-        # Clicks on a part: {seq, workpiece_id, x_mm, y_mm, z_mm}, read by the page through the API.
-        self.picks: deque[dict] = deque(maxlen=_MAX_PICKS)
+        self._default_workpiece = default_workpiece
+        self._views: OrderedDict[str, View] = OrderedDict()
+        self._views_lock = threading.Lock()
+        # The latest pose of each session, taken in its worker; gone with the session (weak keys).
+        self._poses: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+        self._arm_meshes: dict[tuple, list[BodyParts]] = {}  # per model signature; few distinct tools
         self._pick_seq = 0
+        self._pick_lock = threading.Lock()
         self.frames = 0
-        self.busy_s = 0.0  # wall time spent inside push_frame, for bench/viewer.py
+        self.busy_s = 0.0  # wall time spent inside push_frame, for the benchmarks
         self.frame_costs_s: deque[float] = deque(maxlen=20_000)
-        self._build_static()
-        self._show_home_arm()
+        model = build_scene()
+        self._home = take_pose(model, home_data(model))
+        self._configure_server()
+        self.preview(DEFAULT_VIEW, default_workpiece)
+        self.server.on_client_connect(self._on_connect)
+        self.server.on_client_disconnect(self._on_disconnect)
 
-    # static scene: table, lights, beams, knots, trace, true contour, TCP frame
-    def _build_static(self) -> None:
-        scene = self.server.scene
-        scene.set_up_direction("+z")
-        self.server.initial_camera.fov = CAMERA_FOV_RAD
-        self.server.initial_camera.position = CAMERA_POSITION_M
-        self.server.initial_camera.look_at = CAMERA_LOOK_AT_M
+    def _configure_server(self) -> None:
+        self.server.scene.set_up_direction("+z")
+        # The first picture before a view's own camera arrives: the default part, framed.
+        wp = self._default_workpiece
+        pose = frame_work(wp.bounds_mm, wp.contour_start_mm, wp.yaw_deg, wp.length_mm)
+        self.server.initial_camera.fov = pose.fov_rad
+        self.server.initial_camera.position = pose.position_m
+        self.server.initial_camera.look_at = pose.look_at_m
         # The page owns every control; keep viser's own panel out of the way.
         self.server.gui.configure_theme(show_logo=False, show_share_button=False)
         self.server.gui.main_panel.minimize()
-        z = np.zeros((1, 2, 3), np.float32)
-        self.beams = scene.add_line_segments(
-            "/tool/beams", np.zeros((2, 2, 3), np.float32), np.tile(_BEAM_OFF, (2, 2, 1)), thickness=0.0015
-        )
-        self.true_contour = scene.add_line_segments("/contour/true", z, _TRUE_COLOR, thickness=0.0012)
-        self.trace = scene.add_line_segments("/contour/trace", z, _TRACE_COLOR, thickness=0.0015)
-        self.knots = scene.add_point_cloud(
-            "/contour/knots", np.zeros((1, 3), np.float32), _KNOT_COLOR, point_size=0.004,
-            point_shape="circle", precision="float32", visible=False,
-        )
-        self.tcp = scene.add_frame("/tool/tcp", axes_length=0.03, axes_radius=0.0015)
-        self.pick_points = scene.add_point_cloud(
-            "/picks", np.zeros((1, 3), np.float32), _PICK_COLOR, point_size=0.006,
-            point_shape="circle", precision="float32", visible=False,
-        )
 
-    def _show_home_arm(self) -> None:
-        """Before any session the page shows the arm at its home keyframe, not an empty table."""
-        model = build_scene()
-        data = home_data(model)
-        with self._lock, self.server.atomic():
-            self._build_arm(model)
-            for body_id, node in self._body_nodes:
-                node.position = data.xpos[body_id]
-                node.wxyz = data.xquat[body_id]
-            if self._tcp_site is not None:
-                self.tcp.position = data.site_xpos[self._tcp_site]
+    # --- views ---------------------------------------------------------------------------------
 
-    def _build_arm(self, model: mujoco.MjModel) -> None:
-        signature = model_signature(model)
-        if signature == self._signature:
-            return
-        for node in [n for _, n in self._body_nodes] + self._static_nodes:
-            node.remove()
-        self._body_nodes = []
-        self._static_nodes = []
-        scene = self.server.scene
-        data = mujoco.MjData(model)
-        mujoco.mj_forward(model, data)
-        for body in geom_meshes(model):
-            # Bodies welded to the world (base, table) never move: posed here once, skipped per frame.
-            static = int(model.body_weldid[body.body_id]) == 0
-            frame = scene.add_frame(
-                f"/robot/{body.name}", show_axes=False,
-                position=tuple(data.xpos[body.body_id]), wxyz=tuple(data.xquat[body.body_id]),
-            )
-            for part in body.parts:
-                scene.add_mesh_simple(
-                    f"/robot/{body.name}/{part.name}", part.vertices, part.faces, color=part.rgb,
-                    opacity=None if part.opacity >= 1 else part.opacity,
-                )
-            if not static:
-                self._body_nodes.append((body.body_id, frame))
-            else:
-                self._static_nodes.append(frame)
-        sid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, TCP_SITE)
-        self._tcp_site = sid if sid >= 0 else None
-        self._signature = signature
+    def view(self, view_id: str) -> View:
+        """The page's view, made on first use (ValueError for an id that is not 8-64 letters, digits, - or _)."""
+        check_view_id(view_id)
+        with self._views_lock:
+            view = self._views.get(view_id)
+            if view is None:
+                view = View(view_id, workpiece=self._default_workpiece)
+                self._views[view_id] = view
+                self._forget_old_views()
+                self._set_line(view, self._default_workpiece, None, None)
+            self._views.move_to_end(view_id)
+            return view
 
-    def _show_workpiece(self, workpiece: Any) -> None:
-        # One node per part and placement, created the first time and toggled visible afterwards.
-        p = workpiece.placement
-        key = f"{workpiece.id}_{p.x_mm:g}_{p.y_mm:g}_{p.yaw_deg:g}".replace(".", "p").replace("-", "m")
-        if key not in self._workpiece_nodes:
-            mesh = workpiece.mesh
-            self._workpiece_nodes[key] = self.server.scene.add_mesh_simple(
-                f"/workpiece/{key}", np.asarray(mesh.vertices, np.float32) * MM,
-                np.asarray(mesh.faces, np.uint32), color=_WORKPIECE_COLOR,
-            )
-            self._workpiece_nodes[key].on_click(lambda event, wp=workpiece: self._on_pick(wp, event))
-        for k, node in self._workpiece_nodes.items():
-            node.visible = k == key
+    def _forget_old_views(self) -> None:
+        while len(self._views) > MAX_VIEWS:
+            idle = next((k for k, v in self._views.items() if not v.clients and k != DEFAULT_VIEW), None)
+            if idle is None:
+                return  # every view has a browser: keep them (connections are capped elsewhere)
+            del self._views[idle]
 
-    # --- called by the session manager ---------------------------------------------------------
+    def describe(self, view_id: str) -> dict[str, Any]:
+        return self.view(view_id).describe()
 
     @property
     def shown_id(self) -> str | None:
-        return self._shown_id
+        """The session the default view (a bare /viser/ page) shows."""
+        return self.view(DEFAULT_VIEW).session_id
 
-    def show(self, managed: Any) -> None:
-        """Point the scene at `managed` (a ManagedSession): its workpiece, contour, knots, arm."""
-        with self._lock:
-            self._shown_id = managed.id
-            self._knot_count = -1
+    # --- called by the session manager and the API ---------------------------------------------
+
+    def on_start(self, managed: Any) -> None:
+        """A session started: the default view follows it (pages choose theirs with show())."""
+        self.show(DEFAULT_VIEW, managed)
+
+    def show(self, view_id: str, managed: Any) -> None:
+        """Point one page's view at `managed` (a ManagedSession): its part, line, knots and arm, camera framed on the work."""
+        view = self.view(view_id)
+        with view.lock:
+            view.session = weakref.ref(managed)
+            view.session_id = managed.id
             cfg = managed.config
-            wp = managed.workpiece
-            with self.server.atomic():
-                self._show_workpiece(wp)
-                start, yaw = line_of(managed.engine, cfg, wp)
-                pts = true_contour_mm(wp, start, yaw, cfg.path.length_mm)[:, 1:] * MM
-                self.true_contour.points = _segments(pts)
-                self._set_knots(managed.knots)
-            self.server.flush()
-        engine = managed.engine
-        if engine is not None:
-            self.push_frame(managed, engine, True)
+            start, yaw = line_of(managed.engine, cfg, managed.workpiece)  # constants of the engine, safe to read
+            contour = managed.true_contour()  # cached per line by the session
+            s = np.asarray(contour["s_mm"], dtype=float)
+            rad = np.radians(yaw)
+            pts = np.column_stack([start[0] + s * np.cos(rad), start[1] + s * np.sin(rad), contour["z_mm"]])
+            view.workpiece = managed.workpiece
+            view.line_mm = (start, yaw, float(cfg.path.length_mm))
+            view.contour_m = (pts * MM).astype(np.float32)
+            view.knots = managed.knots
+            self._frame_camera(view)
+            pose = self._poses.get(managed, self._home)
+            for nodes in list(view.clients.values()):
+                self._redraw(view, nodes, pose)
+
+    def preview(self, view_id: str, workpiece: Any, start_mm: Any = None, end_mm: Any = None) -> None:
+        """Show `workpiece` and the surface under the line start → end [mm] (the part's own line when unset).
+
+        Detaches the view from any session (its frames stop moving it) until the next show()."""
+        view = self.view(view_id)
+        with view.lock:
+            new_part = getattr(view.workpiece, "id", None) != workpiece.id or view.session is not None
+            view.session = None
+            view.session_id = None
+            view.knots = []
+            self._set_line(view, workpiece, start_mm, end_mm)
+            if new_part:
+                self._frame_camera(view)  # not on every edit of the line: the user may be orbiting
+            for nodes in list(view.clients.values()):
+                self._redraw(view, nodes, self._home)
+
+    def _set_line(self, view: View, workpiece: Any, start_mm: Any, end_mm: Any) -> None:
+        start = start_mm if start_mm is not None else workpiece.contour_start_mm
+        if end_mm is not None:
+            dx, dy = float(end_mm[0]) - float(start[0]), float(end_mm[1]) - float(start[1])
+            length, yaw = float(np.hypot(dx, dy)), float(np.degrees(np.arctan2(dy, dx)))
+        else:
+            length, yaw = float(workpiece.length_mm), float(workpiece.yaw_deg)
+        length = max(length, 1e-3)
+        view.workpiece = workpiece
+        view.line_mm = ((float(start[0]), float(start[1])), yaw, length)
+        view.contour_m = (true_contour_mm(workpiece, start, yaw, length)[:, 1:] * MM).astype(np.float32)
+
+    def forget_workpiece(self, workpiece_id: str) -> None:
+        """A deleted part leaves every view: previews go back to the default part, sessions keep their knots."""
+        with self._views_lock:
+            views = list(self._views.values())
+        for view in views:
+            with view.lock:
+                if getattr(view.workpiece, "id", None) != workpiece_id:
+                    continue
+                if view.session is None:
+                    self.preview(view.id, self._default_workpiece)
+                    continue
+                view.workpiece = None
+                for nodes in list(view.clients.values()):
+                    self._draw_workpiece(view, nodes)
+                    nodes.client.flush()
+
+    def set_camera(self, view_id: str, preset: str | None = None, follow: bool | None = None) -> None:
+        """A view preset (3d, side, top) frames the work again; `follow` keeps the tool in the middle."""
+        if preset is not None and preset not in PRESETS:
+            raise ValueError(f"preset: {preset!r} is not one of {', '.join(PRESETS)}")
+        view = self.view(view_id)
+        with view.lock:
+            if follow is not None:
+                view.follow = bool(follow)
+            if preset is not None:
+                view.preset = preset
+                self._frame_camera(view)
+                for nodes in list(view.clients.values()):
+                    self._apply_camera(view, nodes)
+                    nodes.client.flush()
 
     def push_frame(self, managed: Any, engine: Any, force: bool = False) -> None:
-        """Copy one pose of the engine into the scene if `managed` is the session being shown."""
-        if managed.id != self._shown_id:
-            return
+        """The session's worker thread, every frame period: copy its pose, draw it into the views showing it."""
         t0 = time.perf_counter()
-        with self._lock:
-            if managed.id != self._shown_id:
-                return
-            if self._signature is None or force:
-                self._build_arm(engine.model)
-            xpos = engine.data.xpos
-            xquat = engine.data.xquat
-            beams = engine.beams_mm()
-            with self.server.atomic():
-                for body_id, node in self._body_nodes:
-                    node.position = xpos[body_id]
-                    node.wxyz = xquat[body_id]
-                pts = np.array([[b[0], b[1]] for b in beams], dtype=np.float32) * MM
-                self.beams.points = pts
-                states = tuple(bool(b[2]) for b in beams)
-                if states != self._beam_states:  # colours only change when a switch does
-                    self._beam_states = states
-                    self.beams.colors = np.stack([np.tile(_BEAM_ON if on else _BEAM_OFF, (2, 1)) for on in states])
-                if self._tcp_site is not None:
-                    self.tcp.position = engine.data.site_xpos[self._tcp_site]
-                    quat = np.zeros(4)
-                    mujoco.mju_mat2Quat(quat, engine.data.site_xmat[self._tcp_site])
-                    self.tcp.wxyz = quat
-                self._set_knots(managed.knots)
-            self.server.flush()
+        pose = take_pose(engine.model, engine.data, engine.beams_mm())
+        self._poses[managed] = pose
+        with self._views_lock:
+            views = [v for v in self._views.values() if v.session_id == managed.id and v.clients]
+        for view in views:
+            with view.lock:
+                if view.session_id != managed.id:
+                    continue
+                view.knots = managed.knots
+                for nodes in list(view.clients.values()):
+                    self._draw_frame(view, nodes, pose, force)
+                view.frames_sent += 1
         cost = time.perf_counter() - t0
         self.frames += 1
         self.busy_s += cost
         self.frame_costs_s.append(cost)
 
-    def _set_knots(self, knots: list[dict]) -> None:
-        if len(knots) == self._knot_count:
+    # --- viser clients ---------------------------------------------------------------------------
+
+    def _view_id_of(self, client: Any) -> str:
+        """The view a viser client belongs to, from the path the proxy connected it at (/view/<id>).
+
+        viser's ClientHandle carries no request; its websocket connection does (viser internals,
+        pinned by tests/test_viewer.py)."""
+        conn = self.server._websock_server._live_connections.get(client.client_id)
+        path = getattr(getattr(conn, "request", None), "path", "") or ""
+        parts = path.split("?")[0].strip("/").split("/")
+        if len(parts) == 2 and parts[0] == "view" and VIEW_ID_RE.match(parts[1]):
+            return parts[1]
+        return DEFAULT_VIEW
+
+    def _on_connect(self, client: Any) -> None:
+        view = self.view(self._view_id_of(client))
+        with view.lock:
+            nodes = ClientNodes(client)
+            view.clients[client.client_id] = nodes
+            managed = view.session() if view.session is not None else None
+            pose = self._poses.get(managed, self._home) if managed is not None else self._home
+            self._redraw(view, nodes, pose)
+
+    def _on_disconnect(self, client: Any) -> None:
+        with self._views_lock:
+            views = list(self._views.values())
+        for view in views:
+            with view.lock:
+                view.clients.pop(client.client_id, None)
+
+    # --- drawing into one client (under the view's lock) ---------------------------------------
+
+    def _redraw(self, view: View, nodes: ClientNodes, pose: Pose) -> None:
+        """Everything the view shows, into one client: arm, part, line, knots, camera."""
+        with nodes.client.atomic():
+            if nodes.beams is None:
+                self._build_overlays(nodes)
+            self._draw_workpiece(view, nodes)
+            nodes.true_contour.points = _segments(view.contour_m)
+            nodes.knot_count = -1
+            self._draw_frame(view, nodes, pose, True, flush=False)
+            self._apply_camera(view, nodes)
+        nodes.client.flush()
+
+    def _build_overlays(self, nodes: ClientNodes) -> None:
+        scene = nodes.client.scene
+        z = np.zeros((1, 2, 3), np.float32)
+        nodes.beams = scene.add_line_segments(
+            "/tool/beams", np.zeros((2, 2, 3), np.float32), np.tile(_BEAM_OFF, (2, 2, 1)), thickness=0.0015)
+        nodes.true_contour = scene.add_line_segments("/contour/true", z, _TRUE_COLOR, thickness=0.0012)
+        nodes.trace = scene.add_line_segments("/contour/trace", z, _TRACE_COLOR, thickness=0.0015)
+        nodes.knots = scene.add_point_cloud(
+            "/contour/knots", np.zeros((1, 3), np.float32), _KNOT_COLOR, point_size=0.004,
+            point_shape="circle", precision="float32", visible=False)
+        nodes.tcp = scene.add_frame("/tool/tcp", axes_length=0.03, axes_radius=0.0015)
+        nodes.picks = scene.add_point_cloud(
+            "/picks", np.zeros((1, 3), np.float32), _PICK_COLOR, point_size=0.006,
+            point_shape="circle", precision="float32", visible=False)
+
+    def _arm_parts(self, model: Any, signature: tuple) -> list[BodyParts]:
+        parts = self._arm_meshes.get(signature)
+        if parts is None:
+            if len(self._arm_meshes) >= 4:
+                self._arm_meshes.clear()
+            parts = self._arm_meshes[signature] = geom_meshes(model)
+        return parts
+
+    def _build_arm(self, nodes: ClientNodes, pose: Pose) -> None:
+        model = pose.model
+        signature = model_signature(model)
+        if signature == nodes.signature:
             return
-        self._knot_count = len(knots)
+        for node in [n for _, n in nodes.bodies] + nodes.statics:
+            node.remove()
+        nodes.bodies, nodes.statics = [], []
+        scene = nodes.client.scene
+        for body in self._arm_parts(model, signature):
+            # Bodies welded to the world (base, table) never move: posed here once, skipped per frame.
+            frame = scene.add_frame(f"/robot/{body.name}", show_axes=False,
+                                    position=tuple(pose.xpos[body.body_id]), wxyz=tuple(pose.xquat[body.body_id]))
+            for part in body.parts:
+                scene.add_mesh_simple(f"/robot/{body.name}/{part.name}", part.vertices, part.faces, color=part.rgb,
+                                      opacity=None if part.opacity >= 1 else part.opacity)
+            if int(model.body_weldid[body.body_id]) == 0:
+                nodes.statics.append(frame)
+            else:
+                nodes.bodies.append((body.body_id, frame))
+        nodes.signature = signature
+
+    def _draw_workpiece(self, view: View, nodes: ClientNodes) -> None:
+        """The view's part as one client-scoped mesh; a different part replaces it (removed, not hidden)."""
+        wp = view.workpiece
+        key = None
+        if wp is not None:
+            p = wp.placement
+            key = f"{wp.id}_{p.x_mm:g}_{p.y_mm:g}_{p.yaw_deg:g}".replace(".", "p").replace("-", "m")
+        if key == nodes.workpiece_key:
+            return
+        if nodes.workpiece is not None:
+            nodes.workpiece.remove()
+            nodes.workpiece = None
+        nodes.workpiece_key = key
+        if wp is None:
+            return
+        nodes.workpiece = nodes.client.scene.add_mesh_simple(
+            f"/workpiece/{key}", np.asarray(wp.mesh.vertices, np.float32) * MM,
+            np.asarray(wp.mesh.faces, np.uint32), color=_WORKPIECE_COLOR)
+        nodes.workpiece.on_click(lambda event, vid=view.id, part=wp: self._on_pick(vid, part, event))
+
+    def _draw_frame(self, view: View, nodes: ClientNodes, pose: Pose, force: bool, flush: bool = True) -> None:
+        with nodes.client.atomic():
+            if force or nodes.signature is None:
+                self._build_arm(nodes, pose)
+            for body_id, node in nodes.bodies:
+                node.position = pose.xpos[body_id]
+                node.wxyz = pose.xquat[body_id]
+            if len(pose.beams_m):
+                nodes.beams.points = pose.beams_m
+                if pose.beams_on != nodes.beam_states:  # colours only change when a switch does
+                    nodes.beam_states = pose.beams_on
+                    nodes.beams.colors = np.stack([np.tile(_BEAM_ON if on else _BEAM_OFF, (2, 1)) for on in pose.beams_on])
+            nodes.beams.visible = bool(len(pose.beams_m))
+            if pose.tcp_m is not None:
+                nodes.tcp.position = pose.tcp_m
+                nodes.tcp.wxyz = pose.tcp_wxyz
+                if view.follow and view.session is not None:
+                    self._follow(nodes, pose.tcp_m)
+            self._draw_knots(view, nodes)
+        if flush:
+            nodes.client.flush()
+
+    def _draw_knots(self, view: View, nodes: ClientNodes) -> None:
+        knots = view.knots
+        if len(knots) == nodes.knot_count:
+            return
+        nodes.knot_count = len(knots)
         if not knots:
-            self.knots.visible = False
-            self.trace.points = np.zeros((1, 2, 3), np.float32)
+            nodes.knots.visible = False
+            nodes.trace.points = np.zeros((1, 2, 3), np.float32)
             return
         tcp, traced = knot_points_mm(knots)
-        self.knots.points = (tcp * MM).astype(np.float32)  # the taught path: where the program sends the TCP
-        self.knots.visible = True
-        self.trace.points = _segments(traced * MM)  # the traced contour, to compare with the true one
+        nodes.knots.points = (tcp * MM).astype(np.float32)  # the taught path: where the program sends the TCP
+        nodes.knots.colors = knot_colors(knots)
+        nodes.knots.visible = True
+        nodes.trace.points = _segments(traced * MM)  # the traced contour, to compare with the true one
 
-    # --- preview and picking (no session) ------------------------------------------------------
+    # --- camera ------------------------------------------------------------------------------------
 
-    def preview(self, workpiece: Any, start_mm: Any = None, end_mm: Any = None) -> None:
-        """Show `workpiece` and the surface under the line start → end [mm] (the part's own line when unset).
+    def _frame_camera(self, view: View) -> None:
+        wp = view.workpiece or self._default_workpiece
+        start, yaw, length = view.line_mm
+        view.camera = frame_work(wp.bounds_mm, start, yaw, length, view.preset)
 
-        Detaches the scene from any session (its frames stop moving the view) until the next show().
-        """
-        with self._lock:
-            self._shown_id = f"preview:{workpiece.id}"
-            self._knot_count = -1
-            start = start_mm if start_mm is not None else workpiece.contour_start_mm
-            if end_mm is not None:
-                dx, dy = float(end_mm[0]) - float(start[0]), float(end_mm[1]) - float(start[1])
-                length, yaw = float(np.hypot(dx, dy)), float(np.degrees(np.arctan2(dy, dx)))
-            else:
-                length, yaw = float(workpiece.length_mm), float(workpiece.yaw_deg)
-            with self.server.atomic():
-                self._show_workpiece(workpiece)
-                pts = true_contour_mm(workpiece, start, yaw, max(length, 1e-3))[:, 1:] * MM
-                self.true_contour.points = _segments(pts)
-                self._set_knots([])
-            self.server.flush()
+    def _apply_camera(self, view: View, nodes: ClientNodes) -> None:
+        if view.camera is None:
+            return
+        camera = nodes.client.camera
+        camera.fov = view.camera.fov_rad
+        camera.up_direction = view.camera.up
+        camera.position = view.camera.position_m
+        camera.look_at = view.camera.look_at_m
 
-    def _on_pick(self, workpiece: Any, event: Any) -> None:
+    def _follow(self, nodes: ClientNodes, tcp_m: np.ndarray) -> None:
+        """Keep the tool where the camera looks, at the distance and angle the user left it."""
+        camera = nodes.client.camera
+        if camera.update_timestamp == 0.0:
+            return  # the browser has not reported its camera yet
+        offset = np.asarray(tcp_m) - np.asarray(camera.look_at)
+        if float(np.linalg.norm(offset)) < _FOLLOW_MIN_MOVE_M:
+            return
+        camera.position = np.asarray(camera.position) + offset  # moves look_at by the same offset
+
+    # --- picking (no session) ----------------------------------------------------------------------
+
+    def _on_pick(self, view_id: str, workpiece: Any, event: Any) -> None:
         """A click on a part (viser runs this in its thread pool): where the click ray meets the part [mm]."""
         hit = ray_mesh_hit_mm(workpiece.mesh, np.asarray(event.ray_origin) / MM, event.ray_direction)
         if hit is None:
             return  # viser's ray and ours disagree by a hair at a silhouette edge: no pick
-        with self._lock:
+        view = self.view(view_id)
+        with self._pick_lock:
             self._pick_seq += 1
-            self.picks.append({"seq": self._pick_seq, "workpiece_id": workpiece.id,
-                               "x_mm": round(float(hit[0]), 3), "y_mm": round(float(hit[1]), 3),
-                               "z_mm": round(float(hit[2]), 3)})
-            last = np.array([[p["x_mm"], p["y_mm"], p["z_mm"]] for p in list(self.picks)[-2:]], np.float32) * MM
-            self.pick_points.points = last
-            self.pick_points.visible = True
-        self.server.flush()
+            seq = self._pick_seq
+        with view.lock:
+            view.picks.append({"seq": seq, "workpiece_id": workpiece.id, "x_mm": round(float(hit[0]), 3),
+                               "y_mm": round(float(hit[1]), 3), "z_mm": round(float(hit[2]), 3)})
+            last = np.array([[p["x_mm"], p["y_mm"], p["z_mm"]] for p in list(view.picks)[-2:]], np.float32) * MM
+            for nodes in list(view.clients.values()):
+                nodes.picks.points = last
+                nodes.picks.visible = True
+                nodes.client.flush()
 
     @property
     def pick_seq(self) -> int:
         return self._pick_seq
 
-    def picks_after(self, seq: int) -> list[dict]:
-        """Clicks with a sequence number above `seq`, oldest first."""
-        with self._lock:
-            return [p for p in self.picks if p["seq"] > seq]
+    def picks_after(self, view_id: str, seq: int) -> list[dict]:
+        """Clicks in one view with a sequence number above `seq`, oldest first."""
+        view = self.view(view_id)
+        with view.lock:
+            return [p for p in view.picks if p["seq"] > seq]
 
     def client_count(self) -> int:
         return len(self.server.get_clients())

@@ -11,7 +11,7 @@ import httpx
 import numpy as np
 import pytest
 
-from app.viewer.scene import CAMERA_FOV_RAD, CAMERA_LOOK_AT_M, CAMERA_POSITION_M
+from app.viewer.camera import CameraPose, project_px
 from sim.parts.workpieces import extrude_profile
 # The same real server and browser as the page test (module-scoped there, so this module gets its own).
 from tests.e2e.test_page import base_url, browser  # noqa: F401  (pytest fixtures)
@@ -115,21 +115,11 @@ def test_refused_upload_is_shown_in_words(base_url, browser, pages):
     assert problems == [f"415 {base_url}/api/workpieces"]
 
 
-def _screen_of(point_m, box) -> tuple[float, float]:
-    """Where the viewer's initial camera (app/viewer.py) draws a world point [m], in page pixels."""
-    eye = np.array(CAMERA_POSITION_M)
-    target = np.array(CAMERA_LOOK_AT_M)
-    fwd = (target - eye) / np.linalg.norm(target - eye)
-    right = np.cross(fwd, [0.0, 0.0, 1.0])
-    right /= np.linalg.norm(right)
-    up = np.cross(right, fwd)
-    rel = np.asarray(point_m) - eye
-    depth = rel @ fwd
-    f = 1.0 / math.tan(CAMERA_FOV_RAD / 2)  # vertical field of view
-    aspect = box["width"] / box["height"]
-    sx = (rel @ right) / depth * f / aspect
-    sy = (rel @ up) / depth * f
-    return box["x"] + (0.5 + sx / 2) * box["width"], box["y"] + (0.5 - sy / 2) * box["height"]
+def _screen_of(camera: dict, point_m, box) -> tuple[float, float]:
+    """Where the view's camera (as the server framed it on the part) draws a world point [m], in page pixels."""
+    pose = CameraPose(tuple(v / 1000 for v in camera["position_mm"]), tuple(v / 1000 for v in camera["look_at_mm"]))
+    x, y = project_px(pose, point_m, box["width"], box["height"])
+    return box["x"] + x, box["y"] + y
 
 
 def test_click_two_points_on_the_part_sets_the_line(base_url, browser, pages):
@@ -142,9 +132,12 @@ def test_click_two_points_on_the_part_sets_the_line(base_url, browser, pages):
     page.click("#btn-pick")
     page.wait_for_function("document.querySelector('#pick-status').textContent.startsWith('Click')")
     box = page.locator("#viewer-frame").bounding_box()
+    view = page.get_attribute("#viewer-frame", "data-view")
+    state = httpx.get(f"{base_url}/api/viewer/views/{view}").json()
+    assert state["workpiece_id"] == wid and state["clients"] == 1  # this page's view shows the new part
     # on the top face of the block (z = 30 mm), left and right of the groove, along X
     for x_m in (0.378, 0.422):
-        px, py = _screen_of((x_m, 0.0, 0.030), box)
+        px, py = _screen_of(state["camera"], (x_m, 0.0, 0.030), box)
         page.mouse.click(px, py)
         time.sleep(0.6)
     page.wait_for_function("document.querySelector('#end_x_mm').value !== ''", timeout=15_000)
@@ -153,7 +146,7 @@ def test_click_two_points_on_the_part_sets_the_line(base_url, browser, pages):
     # the clicks land near where we aimed (the projection ignores viser's exact lens), on the part
     assert 370 <= start[0] <= 395 and 405 <= end[0] <= 430, (start, end)
     assert abs(start[1]) <= 20 and abs(end[1]) <= 20, (start, end)
-    picks = httpx.get(f"{base_url}/api/viewer/picks").json()["items"]
+    picks = httpx.get(f"{base_url}/api/viewer/picks", params={"view": view}).json()["items"]
     assert [p["z_mm"] for p in picks[-2:]] == pytest.approx([30.0, 30.0], abs=0.01)  # both on the top face
     if SHOTS:
         page.screenshot(path=os.path.join(SHOTS, "upload-picked.png"), full_page=True)
