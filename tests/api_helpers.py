@@ -1,8 +1,11 @@
-"""Shared helpers of the API tests: run a session to its end through the real app."""
+"""Shared helpers of the API tests: run a session to its end through the real app, or the app under uvicorn."""
 
 from __future__ import annotations
 
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
+from typing import Any
 
 
 def wait_done(client, sid: str, timeout_s: float = 60.0) -> dict:
@@ -26,3 +29,46 @@ def teach(client, **body) -> dict:
     done = wait_done(client, sid)
     assert done["state"] == "done", done["error"]
     return done
+
+
+def free_port() -> int:
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@contextmanager
+def live_server(data_dir, **settings) -> Iterator[tuple[str, Any]]:
+    """The real app under uvicorn on a free loopback port (websockets included): (base URL, app)."""
+    import threading
+
+    import httpx
+    import uvicorn
+
+    from app.main import create_app
+    from app.settings import Settings
+    from app.viewer.proxy import WS_MAX_SIZE
+
+    port = free_port()
+    app = create_app(Settings(data_dir=data_dir, port=port, **settings))
+    server = uvicorn.Server(uvicorn.Config(app, host="127.0.0.1", port=port, ws_max_size=WS_MAX_SIZE,
+                                           log_level="warning"))
+    thread = threading.Thread(target=server.run, daemon=True)
+    thread.start()
+    url = f"http://127.0.0.1:{port}"
+    deadline = time.monotonic() + 30
+    while time.monotonic() < deadline:
+        try:
+            if httpx.get(f"{url}/api/health", timeout=1).status_code == 200:
+                break
+        except httpx.HTTPError:
+            time.sleep(0.1)
+    else:
+        raise RuntimeError("uvicorn did not come up")
+    try:
+        yield url, app
+    finally:
+        server.should_exit = True
+        thread.join(10)

@@ -4,18 +4,13 @@ from __future__ import annotations
 
 import io
 import os
-import socket
-import threading
 import time
 
 import httpx
 import numpy as np
 import pytest
-import uvicorn
 
-from app.main import create_app
-from app.settings import Settings
-from app.viewer.proxy import WS_MAX_SIZE
+from tests.api_helpers import live_server
 
 pytestmark = pytest.mark.browser
 
@@ -25,34 +20,10 @@ CHROMIUM_ARGS = ["--no-sandbox", "--use-gl=swiftshader", "--enable-unsafe-swifts
                  "--no-first-run"]
 
 
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
 @pytest.fixture(scope="module")
 def base_url(tmp_path_factory):
-    port = _free_port()
-    settings = Settings(data_dir=tmp_path_factory.mktemp("data"), port=port)
-    config = uvicorn.Config(create_app(settings), host="127.0.0.1", port=port, ws_max_size=WS_MAX_SIZE,
-                            log_level="warning")
-    server = uvicorn.Server(config)
-    thread = threading.Thread(target=server.run, daemon=True)
-    thread.start()
-    url = f"http://127.0.0.1:{port}"
-    deadline = time.monotonic() + 20
-    while time.monotonic() < deadline:
-        try:
-            if httpx.get(f"{url}/api/health", timeout=1).status_code == 200:
-                break
-        except httpx.HTTPError:
-            time.sleep(0.1)
-    else:
-        raise RuntimeError("uvicorn did not come up")
-    yield url
-    server.should_exit = True
-    thread.join(10)
+    with live_server(tmp_path_factory.mktemp("data")) as (url, _):
+        yield url
 
 
 @pytest.fixture(scope="module")
