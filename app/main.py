@@ -16,6 +16,7 @@ from app.api import viewer as viewer_api
 from app.sessions.manager import SessionManager
 from app.settings import Settings
 from app.store.database import Store
+from app.parts.catalogue import PartCatalogue
 from app.parts.library import WorkpieceLibrary
 from sim.config import TeachConfig
 from sim.parts.workpieces import builtin_workpieces
@@ -49,10 +50,10 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         cfg.data_dir.mkdir(parents=True, exist_ok=True)
         app.state.settings = cfg
         app.state.store = Store.open(cfg.data_dir, cfg.database_url)
-        app.state.workpieces = _catalogue()
-        # Uploaded parts survive restarts: rebuilt from <data_dir>/workpieces before the first request.
+        # Uploaded parts survive restarts: listed from <data_dir>/workpieces, their meshes read when used.
         app.state.library = WorkpieceLibrary(cfg.data_dir)
-        app.state.workpieces.update(app.state.library.load_all())
+        app.state.library.load_records()
+        app.state.workpieces = PartCatalogue(_catalogue(), app.state.library, cache_faces=cfg.part_cache_faces)
         app.state.defaults = _as_dict(TeachConfig.from_dict({}))
         # A first visitor sees the arm at home over the paper's part, not an empty scene.
         viewer = Viewer(default_workpiece=app.state.workpieces["semicircle"], port=cfg.viser_port)
@@ -60,7 +61,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         app.state.sessions = SessionManager(
             max_sessions=cfg.max_sessions,
             keep_finished=cfg.keep_finished_sessions,
-            workpiece_ids=list(app.state.workpieces),
+            workpiece_ids=list(app.state.workpieces.builtins),
             frame_sink=viewer.push_frame,
             frame_hz=cfg.viewer_hz,
             on_start=viewer.on_start,

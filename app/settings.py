@@ -25,4 +25,7 @@ class Settings(BaseSettings):
     # Uploaded meshes (POST /api/workpieces): body cap [MB = 10^6 bytes] → 413, and face cap → 422.
     max_upload_mb: float = Field(50.0, gt=0, le=2000)
     max_faces: int = Field(500_000, ge=100, le=5_000_000)
+    # Uploaded parts kept in memory between uses, by their faces together (~400 B per face resident);
+    # others are read from disk when a session or a view needs them (~1 s for 400k faces).
+    part_cache_faces: int = Field(1_000_000, ge=0, le=50_000_000)
     database_url: str | None = None  # CONTOUR_TEACH_DATABASE_URL; unset = sqlite:///<data_dir>/contour-teach.db

@@ -100,7 +100,7 @@ def _find(request: Request, workpiece_id: str) -> Any:
 @router.get("")
 def list_workpieces(request: Request) -> list[dict[str, Any]]:
     """Built-ins first, then uploads in the order they came."""
-    return [_row(wp) for wp in request.app.state.workpieces.values()]
+    return [_row(wp) for wp in request.app.state.workpieces.listings()]  # no mesh is read to list them
 
 
 # --- upload -----------------------------------------------------------------------------------------
@@ -253,9 +253,12 @@ def delete_workpiece(workpiece_id: str, request: Request) -> dict[str, Any]:
     marked as deleted (GET /api/workpieces/{id} answers 410 naming it), and the answer says how many
     programs refer to it. A session still created, running or paused on the part must be stopped first (409).
     """
-    wp = _find(request, workpiece_id)
-    if wp.kind != "upload":
-        raise HTTPException(409, f"{wp.name!r} is a built-in part and cannot be deleted; only uploaded parts can")
+    catalogue = request.app.state.workpieces
+    if workpiece_id in catalogue.builtins:
+        name = catalogue.builtins[workpiece_id].name
+        raise HTTPException(409, f"{name!r} is a built-in part and cannot be deleted; only uploaded parts can")
+    if workpiece_id not in catalogue:
+        _find(request, workpiece_id)  # 410 for one deleted before, else 404 (no mesh is read to delete one)
     live = [s.id for s in request.app.state.sessions.list()
             if s.config.workpiece_id == workpiece_id and s.state in LIVE_STATES]
     if live:
@@ -263,9 +266,9 @@ def delete_workpiece(workpiece_id: str, request: Request) -> dict[str, Any]:
     store = request.app.state.store
     with DbSession(store.engine) as db:
         kept = int(db.exec(select(func.count()).select_from(Program).where(Program.workpiece_id == workpiece_id)).one())
-    request.app.state.workpieces.pop(workpiece_id, None)
     tomb = request.app.state.library.delete(workpiece_id, kept)
     request.app.state.viewer.forget_workpiece(workpiece_id)  # its mesh leaves every page's view
+    catalogue.pop(workpiece_id)  # last: the memory goes back once the views let go too
     return {"id": workpiece_id, "name": tomb["name"], "deleted": True, "programs_kept": kept}
 
 

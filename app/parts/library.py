@@ -1,4 +1,4 @@
-"""Uploaded workpieces on disk: `<data_dir>/workpieces/<id>.stl` + `<id>.json`, written atomically, loaded at start-up."""
+"""Uploaded workpieces on disk: `<data_dir>/workpieces/<id>.stl` + `<id>.json`, written atomically; meshes read when used."""
 
 from __future__ import annotations
 
@@ -48,6 +48,12 @@ def _write_atomic(path: Path, data: bytes) -> None:
         raise
 
 
+def listing_of(workpiece: Workpiece) -> dict[str, Any]:
+    """What the list of parts shows of a placed part (bounds and default line, mm and deg), kept in its sidecar."""
+    return {"bounds_mm": workpiece.bounds_mm, "contour_start_mm": [float(v) for v in workpiece.contour_start_mm],
+            "yaw_deg": float(workpiece.yaw_deg), "length_mm": float(workpiece.length_mm)}
+
+
 class WorkpieceLibrary:
     """The uploaded parts of one data dir.
 
@@ -67,31 +73,36 @@ class WorkpieceLibrary:
 
     # --- start-up -------------------------------------------------------------------------------
 
-    def load_all(self) -> dict[str, Workpiece]:
-        """Every committed part, rebuilt from its files; broken ones are logged and skipped, not fatal."""
+    def load_records(self) -> None:
+        """Read every committed part's sidecar (not its mesh: start-up must not grow with the parts stored)."""
         for tmp in self.dir.glob(".tmp-*"):
             tmp.unlink(missing_ok=True)  # a write that never reached os.replace
-        out: dict[str, Workpiece] = {}
         for sidecar in sorted(self.dir.glob("up-*.json")):
             wid = sidecar.stem
             if not ID_RE.match(wid):
                 continue
             try:
                 record = json.loads(sidecar.read_text("utf-8"))
-                out[wid] = self._build(wid, record, self.mesh_path(wid).read_bytes())
+                if not self.mesh_path(wid).is_file():
+                    raise OSError("its mesh file is missing")
                 self.records[wid] = record
-            except (OSError, ValueError, KeyError, TypeError) as exc:
-                log.error("uploaded workpiece %s not loaded: %s", wid, exc)
+            except (OSError, ValueError) as exc:
+                log.error("uploaded workpiece %s not listed: %s", wid, exc)
         for mesh in self.dir.glob("up-*.stl"):
             if mesh.stem not in self.records and not (self.dir / f"{mesh.stem}.json").exists():
                 mesh.unlink(missing_ok=True)  # an upload that crashed before its sidecar
-        return out
 
-    def _build(self, wid: str, record: dict[str, Any], stl: bytes) -> Workpiece:
-        loaded = load_user_mesh(stl, "stl", units="mm", max_faces=_RELOAD_MAX_FACES)
+    def load(self, wid: str) -> Workpiece:
+        """The part rebuilt from its files (parse, place, ray grid: ~1 s for 400k faces); OSError/ValueError if broken."""
+        record = self.records[wid]
+        loaded = load_user_mesh(self.mesh_path(wid).read_bytes(), "stl", units="mm", max_faces=_RELOAD_MAX_FACES)
         p = record["placement"]
         placement = Placement(x_mm=float(p["x_mm"]), y_mm=float(p["y_mm"]), yaw_deg=float(p["yaw_deg"]))
-        return workpiece_from_mesh(loaded, placement, workpiece_id=wid, name=str(record["name"]))
+        workpiece = workpiece_from_mesh(loaded, placement, workpiece_id=wid, name=str(record["name"]))
+        if "listing" not in record:  # a sidecar from before listings were stored: add it once
+            record["listing"] = listing_of(workpiece)
+            _write_atomic(self._sidecar(wid), json.dumps(record, indent=1).encode("utf-8"))
+        return workpiece
 
     # --- files ----------------------------------------------------------------------------------
 
@@ -123,6 +134,7 @@ class WorkpieceLibrary:
             "faces": int(len(mesh.faces)),
             "warnings": list(loaded.warnings),
             "created_at": time.time(),
+            "listing": listing_of(workpiece),  # so the list of parts never needs the mesh
         }
         stl = mesh.export(file_type="stl")
         try:
@@ -154,4 +166,4 @@ class WorkpieceLibrary:
             return None
 
 
-__all__ = ["ID_RE", "WorkpieceLibrary", "new_id"]
+__all__ = ["ID_RE", "WorkpieceLibrary", "listing_of", "new_id"]
