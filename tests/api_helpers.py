@@ -72,3 +72,48 @@ def live_server(data_dir, **settings) -> Iterator[tuple[str, Any]]:
     finally:
         server.should_exit = True
         thread.join(10)
+
+
+def rss_mb(pid: int) -> float:
+    """Resident memory of a process [MB], from /proc."""
+    with open(f"/proc/{pid}/status") as f:
+        for line in f:
+            if line.startswith("VmRSS:"):
+                return int(line.split()[1]) / 1024.0
+    raise RuntimeError(f"no VmRSS for {pid}")
+
+
+@contextmanager
+def served(data_dir, *extra: str) -> Iterator[tuple[str, Any]]:
+    """`contour-teach serve` in its own process (so its memory is its own): (base URL, Popen)."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    import httpx
+
+    port = free_port()
+    exe = Path(sys.executable).with_name("contour-teach")
+    proc = subprocess.Popen([str(exe), "serve", "--port", str(port), "--data-dir", str(data_dir),
+                             "--log-level", "warning", *extra], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    base = f"http://127.0.0.1:{port}"
+    try:
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline:
+            if proc.poll() is not None:
+                raise RuntimeError(f"contour-teach serve exited with {proc.returncode}")
+            try:
+                if httpx.get(f"{base}/api/health", timeout=1).status_code == 200:
+                    break
+            except httpx.HTTPError:
+                time.sleep(0.05)
+        else:
+            raise RuntimeError("contour-teach serve did not come up")
+        yield base, proc
+    finally:
+        proc.terminate()
+        try:
+            proc.wait(10)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()

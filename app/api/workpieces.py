@@ -268,7 +268,7 @@ def delete_workpiece(workpiece_id: str, request: Request) -> dict[str, Any]:
         kept = int(db.exec(select(func.count()).select_from(Program).where(Program.workpiece_id == workpiece_id)).one())
     tomb = request.app.state.library.delete(workpiece_id, kept)
     request.app.state.viewer.forget_workpiece(workpiece_id)  # its mesh leaves every page's view
-    catalogue.pop(workpiece_id)  # last: the memory goes back once the views let go too
+    catalogue.evict(workpiece_id)  # last: the memory goes back once the views let go too
     return {"id": workpiece_id, "name": tomb["name"], "deleted": True, "programs_kept": kept}
 
 

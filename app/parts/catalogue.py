@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import ctypes
 import ctypes.util
+import gc
 import logging
 import threading
 from collections import OrderedDict
@@ -34,7 +35,9 @@ def _release_freed_memory() -> None:
     """Hand freed heap pages back to the OS after a big part goes (glibc keeps them otherwise).
 
     numpy's large arrays of a 400k-face part (~150 MB) come from malloc; after they are freed glibc
-    keeps the pages mapped, so RSS would stay at its peak although nothing uses them."""
+    keeps the pages mapped, so RSS would stay at its peak although nothing uses them. A part's
+    handles (viewer nodes, click callbacks) form reference cycles: collect them first."""
+    gc.collect()
     name = ctypes.util.find_library("c")
     try:
         ctypes.CDLL(name).malloc_trim(0)
@@ -126,7 +129,7 @@ class PartCatalogue:
             self._cache.move_to_end(workpiece.id)
             evicted = False
             while len(self._cache) > 1 and sum(len(w.mesh.faces) for w in self._cache.values()) > self.cache_faces:
-                self._cache.popitem(last=False)
+                del self._cache[next(iter(self._cache))]
                 evicted = True
         if evicted:
             _release_freed_memory()
@@ -134,9 +137,8 @@ class PartCatalogue:
     def __setitem__(self, wid: str, workpiece: Workpiece) -> None:
         self.put(workpiece)
 
-    def pop(self, wid: str, default: Any = None) -> Workpiece | Any:
+    def evict(self, wid: str) -> None:
         """Drop an upload from the cache (it was deleted); its memory goes once nothing else holds it."""
         with self._lock:
-            found = self._cache.pop(wid, default)
+            self._cache.pop(wid, None)  # not returned: a reference held here would keep the pages in use
         _release_freed_memory()
-        return found

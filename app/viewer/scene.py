@@ -560,7 +560,7 @@ class Viewer:
         key = None
         if wp is not None:
             p = wp.placement
-            key = f"{wp.id}_{p.x_mm:g}_{p.y_mm:g}_{p.yaw_deg:g}".replace(".", "p").replace("-", "m")
+            key = "_".join([wp.id, *(f"{v:g}".replace(".", "p").replace("-", "m") for v in (p.x_mm, p.y_mm, p.yaw_deg))])
         if key == nodes.workpiece_key:
             return
         if nodes.workpiece is not None:
