@@ -6,13 +6,18 @@ import asyncio
 from collections.abc import AsyncIterable
 from typing import Annotated, Any, Literal
 
-from fastapi import APIRouter, Depends, Request, Response
+from fastapi import APIRouter, Request, Response
 from fastapi.sse import EventSourceResponse, ServerSentEvent
 from pydantic import BaseModel, ConfigDict, Field
 
+from app.api.deps import ManagerDep as Manager
+from app.api.deps import SessionDep as Session
+from app.api.deps import ViewerDep
 from app.api.viewer import ViewParam
-from app.sessions.manager import TERMINAL_STATES, ManagedSession, SessionManager
+from app.sessions.manager import TERMINAL_STATES
 from app.viewer.view_ids import DEFAULT_VIEW
+from sim.algorithms import ALGORITHMS, algorithm_summaries
+from sim.config import SENSOR_PRESETS
 
 router = APIRouter(prefix="/sessions", tags=["sessions"])
 
@@ -26,7 +31,8 @@ class ToolIn(BaseModel):
     sdd_mm: float | None = Field(None, gt=0, le=50, description="sensing distance difference [mm]")
     dx_mm: float | None = Field(None, gt=0, le=200, description="sensor spacing along travel [mm]")
     sr_mm: float | None = Field(None, gt=0, le=200, description="sensing range of sensor 1 [mm]")
-    preset: Literal["ideal", "inductive"] | None = Field(None, description="sensor model")
+    preset: Literal[tuple(SENSOR_PRESETS)] | None = Field(None, description="sensor model: " + "; ".join(
+        f"{p.name}: {p.summary}" for p in SENSOR_PRESETS.values()))
 
 
 class PathIn(BaseModel):
@@ -60,8 +66,8 @@ class SessionIn(BaseModel):
     placement: PlacementIn | None = None
     tool: ToolIn | None = None
     path: PathIn | None = None
-    algorithm: Literal["dual_sensor", "edge_search"] | None = Field(
-        None, description="dual_sensor: the paper's Table 1; edge_search: searches sensor 1's switching height at each station")
+    algorithm: Literal[tuple(ALGORITHMS)] | None = Field(
+        None, description="; ".join(f"{name}: {summary}" for name, summary in algorithm_summaries().items()))
     speed: float = Field(1.0, ge=0, le=1000, description="real-time factor; 0 = as fast as possible")
     seed: int | None = Field(None, ge=0, le=2**32 - 1)
 
@@ -73,20 +79,6 @@ class SessionIn(BaseModel):
         if "path" in params and "end_mm" in params["path"]:
             params["path"]["end_mm"] = list(params["path"]["end_mm"])
         return params
-
-
-def get_manager(request: Request) -> SessionManager:
-    return request.app.state.sessions
-
-
-Manager = Annotated[SessionManager, Depends(get_manager)]
-
-
-def get_session(session_id: str, manager: Manager) -> ManagedSession:
-    return manager.get(session_id)
-
-
-Session = Annotated[ManagedSession, Depends(get_session)]
 
 
 @router.get("/defaults")
@@ -146,9 +138,9 @@ class Viewing(BaseModel):
 
 
 @router.post("/{session_id}/view", response_model=Viewing)
-def view(session: Session, request: Request, view: ViewParam = DEFAULT_VIEW) -> Viewing:
+def view(session: Session, viewer: ViewerDep, view: ViewParam = DEFAULT_VIEW) -> Viewing:
     """Show this session in one page's 3D view (`view`, the page's own id); other pages keep theirs."""
-    request.app.state.viewer.show(view, session)
+    viewer.show(view, session)
     return Viewing(id=session.id, view=view)
 
 
