@@ -6,7 +6,7 @@ import asyncio
 from collections.abc import AsyncIterable
 from typing import Annotated, Any, Literal
 
-from fastapi import APIRouter, Request, Response
+from fastapi import APIRouter, Depends, Request, Response
 from fastapi.sse import EventSourceResponse, ServerSentEvent
 from pydantic import BaseModel, ConfigDict, Field
 
@@ -14,6 +14,7 @@ from app.api.deps import ManagerDep as Manager
 from app.api.deps import SessionDep as Session
 from app.api.deps import ViewerDep
 from app.api.viewer import ViewParam
+from app.auth.roles import require_role
 from app.sessions.manager import TERMINAL_STATES
 from app.viewer.view_ids import DEFAULT_VIEW
 from sim.algorithms import ALGORITHMS, algorithm_summaries
@@ -81,51 +82,51 @@ class SessionIn(BaseModel):
         return params
 
 
-@router.get("/defaults")
+@router.get("/defaults", dependencies=[Depends(require_role("viewer"))])
 def defaults(request: Request) -> dict[str, Any]:
     """The engine's default parameters (the paper's run), to prefill a form."""
     return request.app.state.defaults
 
 
-@router.post("", status_code=201)
+@router.post("", status_code=201, dependencies=[Depends(require_role("operator"))])
 def create_session(body: SessionIn, manager: Manager) -> dict[str, Any]:
     return manager.create(body.engine_params(), body.speed).detail()
 
 
-@router.get("")
+@router.get("", dependencies=[Depends(require_role("viewer"))])
 def list_sessions(manager: Manager) -> list[dict[str, Any]]:
     return [s.summary() for s in manager.list()]
 
 
-@router.get("/{session_id}")
+@router.get("/{session_id}", dependencies=[Depends(require_role("viewer"))])
 def get_one(session: Session) -> dict[str, Any]:
     return session.detail()
 
 
-@router.delete("/{session_id}", status_code=204)
+@router.delete("/{session_id}", status_code=204, dependencies=[Depends(require_role("operator"))])
 def delete_session(session_id: str, manager: Manager) -> Response:
     manager.delete(session_id)
     return Response(status_code=204)
 
 
-@router.post("/{session_id}/start")
+@router.post("/{session_id}/start", dependencies=[Depends(require_role("operator"))])
 def start(session_id: str, manager: Manager) -> dict[str, Any]:
     return manager.start(session_id).status()
 
 
-@router.post("/{session_id}/pause")
+@router.post("/{session_id}/pause", dependencies=[Depends(require_role("operator"))])
 def pause(session: Session) -> dict[str, Any]:
     session.pause()
     return session.status()
 
 
-@router.post("/{session_id}/resume")
+@router.post("/{session_id}/resume", dependencies=[Depends(require_role("operator"))])
 def resume(session: Session) -> dict[str, Any]:
     session.resume()
     return session.status()
 
 
-@router.post("/{session_id}/stop")
+@router.post("/{session_id}/stop", dependencies=[Depends(require_role("operator"))])
 def stop(session: Session) -> dict[str, Any]:
     session.stop()
     return session.status()
@@ -137,14 +138,14 @@ class Viewing(BaseModel):
     viewing: bool = True
 
 
-@router.post("/{session_id}/view", response_model=Viewing)
+@router.post("/{session_id}/view", response_model=Viewing, dependencies=[Depends(require_role("viewer"))])
 def view(session: Session, viewer: ViewerDep, view: ViewParam = DEFAULT_VIEW) -> Viewing:
     """Show this session in one page's 3D view (`view`, the page's own id); other pages keep theirs."""
     viewer.show(view, session)
     return Viewing(id=session.id, view=view)
 
 
-@router.get("/{session_id}/events", response_class=EventSourceResponse)
+@router.get("/{session_id}/events", response_class=EventSourceResponse, dependencies=[Depends(require_role("viewer"))])
 async def events(session: Session, request: Request) -> AsyncIterable[ServerSentEvent]:
     """Server-sent events: `status` (progress, mode, S1/S2) when it changes, each `knot`, `state`, `end`.
 

@@ -4,9 +4,10 @@ from __future__ import annotations
 
 from typing import Annotated, Literal
 
-from fastapi import APIRouter, Path, Query, Request
+from fastapi import APIRouter, Depends, Path, Query, Request
 from pydantic import BaseModel, ConfigDict, Field
 
+from app.auth.roles import require_role
 from app.viewer.view_ids import DEFAULT_VIEW, VIEW_ID_HELP, VIEW_PATTERN
 
 router = APIRouter(prefix="/viewer", tags=["viewer"])
@@ -54,7 +55,7 @@ class CameraIn(BaseModel):
     follow: bool | None = Field(None, description="keep the tool in the middle of the view while the session runs")
 
 
-@router.get("/picks", response_model=Picks)
+@router.get("/picks", response_model=Picks, dependencies=[Depends(require_role("viewer"))])
 def picks(request: Request, view: ViewParam = DEFAULT_VIEW,
           after: Annotated[int, Query(ge=0, le=2**53)] = 0) -> Picks:
     """Clicks on a part in this view since sequence number `after` (oldest first)."""
@@ -63,14 +64,14 @@ def picks(request: Request, view: ViewParam = DEFAULT_VIEW,
     return Picks(items=viewer.picks_after(view, after), last=last)
 
 
-@router.get("/views/{view_id}", response_model=ViewState)
+@router.get("/views/{view_id}", response_model=ViewState, dependencies=[Depends(require_role("viewer"))])
 def view_state(view_id: Annotated[str, Path(pattern=VIEW_PATTERN, description=VIEW_ID_HELP)],
                request: Request) -> ViewState:
     """What one page's view shows: its session or previewed part, its camera, its connected browsers."""
     return ViewState(**request.app.state.viewer.describe(view_id))
 
 
-@router.post("/camera", response_model=ViewState)
+@router.post("/camera", response_model=ViewState, dependencies=[Depends(require_role("viewer"))])
 def camera(body: CameraIn, request: Request, view: ViewParam = DEFAULT_VIEW) -> ViewState:
     """Set this view's camera: a preset frames the part and its line again; `follow` tracks the tool."""
     viewer = request.app.state.viewer

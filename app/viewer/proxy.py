@@ -8,10 +8,11 @@ import logging
 from pathlib import Path
 
 import websockets
-from fastapi import APIRouter, Request, WebSocket, WebSocketDisconnect
+from fastapi import APIRouter, Depends, WebSocket, WebSocketDisconnect
 from fastapi.responses import FileResponse, RedirectResponse
 from websockets.exceptions import ConnectionClosed
 
+from app.auth.roles import public, require_role
 from app.viewer.view_ids import DEFAULT_VIEW, VIEW_ID_RE
 
 log = logging.getLogger(__name__)
@@ -25,13 +26,13 @@ _VISER_CLIENT = Path(importlib.util.find_spec("viser").origin).parent / "client"
 WS_MAX_SIZE = 64 * 1024 * 1024
 
 
-@router.get("/viser")
+@router.get("/viser", dependencies=[Depends(public)])
 def viser_redirect() -> RedirectResponse:
     # The client derives its websocket URL from the page URL minus the trailing slash: /viser/ → ws://…/viser.
     return RedirectResponse("/viser/")
 
 
-@router.get("/viser/")
+@router.get("/viser/", dependencies=[Depends(public)])  # the client page holds no data; its websocket does
 def viser_client() -> FileResponse:
     return FileResponse(_VISER_CLIENT, media_type="text/html; charset=utf-8")
 
@@ -45,13 +46,13 @@ async def admit(ws: WebSocket, view_id: str) -> str | None:
     return None
 
 
-@router.websocket("/viser")
+@router.websocket("/viser", dependencies=[Depends(require_role("viewer"))])
 async def viser_socket(ws: WebSocket) -> None:
     """A bare /viser/ page (no view id): the default view, which follows the session started last."""
     await _pipe(ws, DEFAULT_VIEW)
 
 
-@router.websocket("/viser/ws/{view_id}")
+@router.websocket("/viser/ws/{view_id}", dependencies=[Depends(require_role("viewer"))])
 async def viser_view_socket(ws: WebSocket, view_id: str) -> None:
     """One page's viewer: its iframe loads /viser/?websocket=<this URL>, so viser draws that page's view."""
     await _pipe(ws, view_id)
