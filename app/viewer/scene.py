@@ -33,7 +33,7 @@ import viser
 
 from app.parts.geometry import line_of, ray_mesh_hit_mm, true_contour_mm
 from app.viewer.camera import PRESETS, CameraPose, frame_work
-from app.viewer.view_ids import DEFAULT_VIEW, check_view_id
+from app.viewer.view_ids import DEFAULT_VIEW, VIEW_ID_RE, check_view_id
 from sim.path import Knot
 from sim.robot import GROUP_TABLE, TCP_SITE, build_scene, home_data
 
