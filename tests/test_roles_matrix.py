@@ -14,12 +14,12 @@ from tests.auth_helpers import TEAM, box_stl, minimal_doc, team_app
 
 ANONYMOUS = None
 RANK = {r: i for i, r in enumerate(ROLES)}
-# The only state changes open below operator: watching (which session or part the shared view shows)
+# The only state changes open below operator: watching (which session or part a page's view shows, its camera)
 # and one's own login and keys. Anything else that writes needs an operator.
 WATCH_OR_SELF = {
     ("POST", "/api/auth/login"), ("POST", "/api/auth/logout"), ("POST", "/api/auth/keys"),
     ("DELETE", "/api/auth/keys/{key_id}"), ("POST", "/api/sessions/{session_id}/view"),
-    ("POST", "/api/workpieces/{workpiece_id}/preview"),
+    ("POST", "/api/workpieces/{workpiece_id}/preview"), ("POST", "/api/viewer/camera"),
 }
 
 
@@ -39,7 +39,8 @@ def fresh_ids(team) -> dict[str, str]:
     spare = next((u for u in accounts.users() if u.name == "kim"), None) or accounts.add_user("kim", "viewer", "kim's pass")
     assert program.status_code == part.status_code == session.status_code == 201, (program.text, part.text, session.text)
     return {"program_id": program.json()["id"], "workpiece_id": part.json()["id"],
-            "session_id": session.json()["id"], "key_id": accounts.new_key(spare)[0].id, "name": "nobody"}
+            "session_id": session.json()["id"], "key_id": accounts.new_key(spare)[0].id, "name": "nobody",
+            "view_id": "rolesmatrix01"}
 
 
 def operations(team):
