@@ -10,7 +10,7 @@ from sim.errors import ConfigError  # noqa: F401 (re-exported: raised here, impo
 
 
 
-# --- the robot: Adept Cobra s600 public figures (GUIDE §2) -------------------------------------
+# --- the robot: Adept Cobra s600 public figures (the Adept datasheet) ------------------------------
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -81,7 +81,8 @@ RANGES: dict[str, Range] = {
     "path.margin_mm": Range(0.0, 10.0, "mm", "skipped at both ends of the line"),
     "path.step_mm": Range(0.2, 10.0, "mm", "forward step per move (empty = SDD)"),
     "path.approach_height_mm": Range(5.0, 220.0, "mm", "TCP height above the table where the approach starts"),
-    "path.max_steps": Range(1, 5000, "moves", "moves before the session gives up"),
+    "path.max_moves": Range(1, 100_000, "moves", "moves before the run stops and keeps the knots it has "
+                            "(partial); empty = scaled to the contour's length, the step and the algorithm"),
     "path.min_clearance_mm": Range(0.0, 10.0, "mm", "closest the sensor faces may come to the part"),
     "path.search_tol_mm": Range(0.005, 1.0, "mm", "bracket a vertical search narrows sensor 1's switching height to"),
     "path.chord_tol_mm": Range(0.02, 5.0, "mm", "how far adaptive_search lets the polyline through the knots leave the contour"),
@@ -94,6 +95,8 @@ RANGES: dict[str, Range] = {
 SDD_RANGE_MM = RANGES["tool.sdd_mm"].bounds
 DX_RANGE_MM = RANGES["tool.dx_mm"].bounds
 SR_RANGE_MM = RANGES["tool.sr_mm"].bounds
+MAX_MOVES_RANGE = RANGES["path.max_moves"].bounds
+RENAMED_FIELDS = {"path.max_steps": "path.max_moves"}  # old name -> name: documents and requests still say it
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -109,7 +112,8 @@ class SensorPreset:
 SENSOR_PRESETS: dict[str, SensorPreset] = {
     "ideal": SensorPreset(name="ideal", hysteresis_frac=0.0, repeat_sigma_frac=0.0,
                           summary="switches exactly at its sensing distance, every time"),
-    # Typical inductive switch (GUIDE §3): 10 % hysteresis, repeat accuracy ~2 % (taken as 2 sigma).
+    # Typical inductive switch datasheets: hysteresis ~10 % of the switching distance (at most 20 % by
+    # EN 60947-5-2), repeat accuracy ~2 % on a good part (taken as 2 sigma).
     "inductive": SensorPreset(name="inductive", hysteresis_frac=0.10, repeat_sigma_frac=0.01,
                               summary="a typical inductive switch: 10 % hysteresis, 1 % repeat jitter (1 sigma)"),
 }
@@ -152,7 +156,9 @@ class PathConfig:
     approach_height_mm: TCP height above the table where the approach starts (None = part top + SR + 20);
     search_tol_mm: the bracket a vertical search narrows sensor 1's switching height to (a knot is
     `measured` when its station's height is bracketed this finely); chord_tol_mm: how far
-    adaptive_search lets the polyline through the knots leave the contour."""
+    adaptive_search lets the polyline through the knots leave the contour; max_moves: the moves a run
+    may make before it stops with the knots it has (partial; None = scaled to the contour's length, the
+    step and the algorithm: sim.teach.move_budget; the old name max_steps is read as this)."""
 
     start_mm: tuple[float, float] | None = None
     yaw_deg: float | None = None
@@ -160,7 +166,7 @@ class PathConfig:
     margin_mm: float = 0.5
     step_mm: float | None = None
     approach_height_mm: float | None = None
-    max_steps: int = 400
+    max_moves: int | None = None
     min_clearance_mm: float = 1.0
     search_tol_mm: float = 0.05
     chord_tol_mm: float = 0.1
@@ -180,7 +186,10 @@ class PathConfig:
             _check_range("path.step_mm", self.step_mm)
         if self.approach_height_mm is not None:
             _check_range("path.approach_height_mm", self.approach_height_mm)
-        _check_range("path.max_steps", self.max_steps)
+        if self.max_moves is not None:
+            if isinstance(self.max_moves, bool) or not float(self.max_moves).is_integer():
+                raise ConfigError("path.max_moves", f"{self.max_moves!r} is not a whole number of moves")
+            _check_range("path.max_moves", self.max_moves)
         _check_range("path.min_clearance_mm", self.min_clearance_mm)
         _check_range("path.search_tol_mm", self.search_tol_mm)
         _check_range("path.chord_tol_mm", self.chord_tol_mm)
@@ -195,7 +204,9 @@ class PhysicsConfig:
     frame_interval_s: float = 0.01
     settle_tol_rad: float = 2e-6
     settle_tol_m: float = 1e-6
-    settle_vel: float = 1e-4
+    # At rest: every hinge joint slower than settle_vel_rad_s and the quill (J3) slower than settle_vel_m_s.
+    settle_vel_rad_s: float = 1e-4
+    settle_vel_m_s: float = 1e-4
     settle_timeout_s: float = 0.5
 
 
@@ -262,7 +273,7 @@ class TeachConfig:
         """Build from plain JSON-like data (unknown keys are an error that names them)."""
         data = dict(data or {})
         tool = _sub(ToolConfig, data.pop("tool", None) or {}, "tool")
-        path_d = dict(data.pop("path", None) or {})
+        path_d = _renamed(dict(data.pop("path", None) or {}), "path")
         if path_d.get("start_mm") is not None:
             path_d["start_mm"] = tuple(float(v) for v in path_d["start_mm"])
         path = _sub(PathConfig, path_d, "path")
@@ -275,6 +286,22 @@ class TeachConfig:
 
     def with_changes(self, **kw: Any) -> "TeachConfig":
         return replace(self, **kw)
+
+
+def _renamed(data: dict[str, Any], prefix: str) -> dict[str, Any]:
+    """Old field names read as their new ones (given under both names, the values must agree)."""
+    for old, new in RENAMED_FIELDS.items():
+        (old_prefix, old_name), new_name = old.split(".", 1), new.split(".", 1)[1]
+        if old_prefix != prefix or old_name not in data:
+            continue
+        value = data.pop(old_name)
+        if value is None:
+            continue
+        if data.get(new_name) is not None and data[new_name] != value:
+            raise ConfigError(new, f"given as {data[new_name]!r} and under its old name {old_name} as {value!r}; "
+                                   f"give {new_name} only")
+        data[new_name] = value
+    return data
 
 
 def _sub(kind: type, data: dict[str, Any], prefix: str):

@@ -234,6 +234,8 @@ function renderResults(d) {
   $("follow-std").textContent = fmt(f.std_mm);
   $("follow-max").textContent = fmt(f.max_abs_mm);
   $("follow-span").textContent = fmt(f.span_mm, 1);
+  $("metric-measured-n").textContent = m.measured_n ?? "—";
+  $("metric-measured-rms").textContent = fmt(m.measured_rms_mm, 3);
 }
 
 // --- live plots --------------------------------------------------------------------------------
@@ -247,21 +249,26 @@ function plotSoon() {
   }, 250);
 }
 
-// A knot the algorithm placed without switching a sensor on the part (`measured: false`) is drawn
-// apart: it is not a measurement of the contour.
-const isMeasured = (k) => k.measured !== false;
+// Knots where sensor 1's switching height was not found (over a hole, past a drop) are ringed; Table 1
+// measures none by that rule, so a run without a single measured knot is drawn as the paper's.
+function unmeasuredOf(knots) {
+  const anyMeasured = knots.some((k) => k.measured === true);
+  return (k) => anyMeasured && k.measured === false;
+}
 
 function plotData(truth, knots) {
   const sorted = knots.slice().sort((a, b) => a.s_mm - b.s_mm);
+  const ringed = unmeasuredOf(sorted);
   const ks = sorted.map((k) => k.s_mm);
-  const traced = sorted.map((k) => (isMeasured(k) ? k.surface_z_mm : null));
-  const guessed = sorted.map((k) => (isMeasured(k) ? null : k.surface_z_mm));
-  const errs = sorted.map((k) => (isMeasured(k) ? k.error_mm : null));
-  const errsGuessed = sorted.map((k) => (isMeasured(k) ? null : k.error_mm));
+  const traced = sorted.map((k) => k.surface_z_mm);
+  const unmeasured = sorted.map((k) => (ringed(k) ? k.surface_z_mm : null));
+  const errs = sorted.map((k) => k.error_mm);
+  const errsUnmeasured = sorted.map((k) => (ringed(k) ? k.error_mm : null));
   const t = truth || { s_mm: [], z_mm: [] };
   return {
-    contour: uPlot.join([[t.s_mm, t.z_mm], [ks, traced], [ks, guessed]]),
-    error: [ks, errs, errsGuessed],
+    contour: uPlot.join([[t.s_mm, t.z_mm], [ks, traced, unmeasured]]),
+    error: [ks, errs, errsUnmeasured],
+    unmeasured: unmeasured.filter((v) => v !== null).length,
   };
 }
 
@@ -269,6 +276,8 @@ function drawPlots(truth, knots, state) {
   $("live-plots").hidden = false;
   $("plots-state").textContent = LIVE.includes(state) ? `(${knots.length} knots so far)` : `(${knots.length} knots)`;
   const data = plotData(truth, knots);
+  $("plot-contour").dataset.unmeasured = String(data.unmeasured);
+  $("plot-contour").dataset.knots = String(knots.length);
   if (plots.length === 2) { // the same charts, new data: no flicker while the session runs
     plots[0].setData(data.contour);
     plots[1].setData(data.error);
@@ -281,14 +290,15 @@ function drawPlots(truth, knots, state) {
     { label: "s along the path [mm]" },
     { label: ylabel },
   ];
-  const unmeasured = { stroke: "#8a8f99", width: 0, points: { show: true, size: 7, fill: "#fff", stroke: "#8a8f99" } };
+  const ring = { stroke: "#555555", width: 0, spanGaps: false,
+    points: { show: true, size: 10, width: 2, fill: "#ffffff", stroke: "#555555" } };
   plots.push(new uPlot({
     width, height: 280, scales: { x: { time: false } }, axes: axes("height [mm]"),
     series: [
       {},
       { label: "true geometry w", stroke: "#2f6fed", width: 2, spanGaps: true, points: { show: false } },
       { label: "traced z", stroke: "#f07c00", width: 1.5, spanGaps: true, points: { show: true, size: 6, fill: "#f07c00" } },
-      { label: "not measured", ...unmeasured },
+      { label: "unmeasured", ...ring },
     ],
   }, data.contour, $("plot-contour")));
   plots.push(new uPlot({
@@ -296,7 +306,7 @@ function drawPlots(truth, knots, state) {
     series: [
       {},
       { label: "ε = w − z", stroke: "#c0392b", width: 1.5, spanGaps: true, points: { show: true, size: 6, fill: "#c0392b" } },
-      { label: "not measured", ...unmeasured },
+      { label: "unmeasured", ...ring },
     ],
   }, data.error, $("plot-error")));
 }

@@ -116,6 +116,8 @@ def test_side_view_runs_the_path_across_the_picture():
 def test_unmeasured_knots_are_drawn_apart():
     colors = knot_colors([{"measured": True}, {}, {"measured": False}])
     assert (colors[0] == colors[1]).all() and not (colors[0] == colors[2]).all()
+    table1 = knot_colors([{"measured": False}, {"measured": False}])  # measures none: drawn as the paper's
+    assert (table1 == colors[0]).all()
 
 
 def test_show_reads_no_engine_data_outside_the_worker(server):

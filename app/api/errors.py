@@ -11,7 +11,6 @@ from __future__ import annotations
 from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
-from pydantic import BaseModel
 
 from app.auth.accounts import AccountError, AccountExists, AccountNotFound, LocalModeHasNoAccounts
 from app.auth.passwords import PasswordRefused
@@ -31,6 +30,7 @@ from sim.errors import (
     MeshTooLarge,
     PlaybackError,
     UnreachableError,
+    VplusError,
 )
 
 
@@ -46,17 +46,12 @@ class RequestInvalid(ValueError):
     """The request's form, fields or query do not say what the route needs; the message says which."""
 
 
-class ErrorOut(BaseModel):
-    """Every refusal: one sentence saying what is wrong and how to fix it."""
-
-    detail: str
-
-
 # error class -> HTTP status
 STATUS: dict[type[Exception], int] = {
     # the engine
     ContourTeachError: 422,
     ConfigError: 422,
+    VplusError: 422,  # str() names the line and why
     UnreachableError: 422,
     PlaybackError: 422,
     MeshError: 422,

@@ -13,14 +13,21 @@ from pydantic import BaseModel, ConfigDict, Field
 from app.api.deps import ManagerDep as Manager
 from app.api.deps import SessionDep as Session
 from app.api.deps import ViewerDep
+from app.api.responses import RESPONSE, SessionDetail, SessionStatus, SessionSummary, TeachParams, Viewing
 from app.api.viewer import ViewParam
 from app.auth.roles import require_role
 from app.sessions.manager import TERMINAL_STATES
 from app.viewer.view_ids import DEFAULT_VIEW
 from sim.algorithms import ALGORITHMS, algorithm_summaries
-from sim.config import SENSOR_PRESETS
+from sim.config import MAX_MOVES_RANGE, SENSOR_PRESETS
 
 router = APIRouter(prefix="/sessions", tags=["sessions"])
+
+# The event stream's body, for OpenAPI: each event's data is one of the JSON objects named here.
+_EVENTS = {200: {"content": {"text/event-stream": {"schema": {
+    "type": "string", "description": "server-sent events: `status` (a SessionStatus), `knot` ({\"knot\": a Knot}), "
+                                     "`state` and `end`, each a JSON object with `type` and `seq`"}}},
+    "description": "the session's events as they happen"}}
 
 # Outer bounds only: they keep nonsense (NaN, negative lengths, huge values) out with a 422 that
 # names the field. The engine's TeachConfig owns the physical limits and says them in ConfigError.
@@ -49,7 +56,11 @@ class PathIn(BaseModel):
     margin_mm: float | None = Field(None, ge=0, le=100, description="safety margin at both ends [mm]")
     step_mm: float | None = Field(None, gt=0, le=100, description="step length; empty = SDD [mm]")
     approach_height_mm: float | None = Field(None, gt=0, le=1000, description="TCP height where the approach starts [mm]")
-    max_steps: int | None = Field(None, ge=1, le=100_000, description="moves before the session gives up")
+    max_moves: int | None = Field(None, ge=MAX_MOVES_RANGE[0], le=MAX_MOVES_RANGE[1],
+                                  description="moves before the run stops and keeps the knots it has (partial); "
+                                              "empty = scaled to the contour's length, the step and the algorithm")
+    max_steps: int | None = Field(None, ge=MAX_MOVES_RANGE[0], le=MAX_MOVES_RANGE[1], deprecated=True,
+                                  description="the old name of max_moves (read as it)")
 
 
 class PlacementIn(BaseModel):
@@ -82,23 +93,23 @@ class SessionIn(BaseModel):
         return params
 
 
-@router.get("/defaults", dependencies=[Depends(require_role("viewer"))])
+@router.get("/defaults", dependencies=[Depends(require_role("viewer"))], response_model=TeachParams, **RESPONSE)
 def defaults(request: Request) -> dict[str, Any]:
     """The engine's default parameters (the paper's run), to prefill a form."""
     return request.app.state.defaults
 
 
-@router.post("", status_code=201, dependencies=[Depends(require_role("operator"))])
+@router.post("", status_code=201, dependencies=[Depends(require_role("operator"))], response_model=SessionDetail, **RESPONSE)
 def create_session(body: SessionIn, manager: Manager) -> dict[str, Any]:
     return manager.create(body.engine_params(), body.speed).detail()
 
 
-@router.get("", dependencies=[Depends(require_role("viewer"))])
+@router.get("", dependencies=[Depends(require_role("viewer"))], response_model=list[SessionSummary], **RESPONSE)
 def list_sessions(manager: Manager) -> list[dict[str, Any]]:
     return [s.summary() for s in manager.list()]
 
 
-@router.get("/{session_id}", dependencies=[Depends(require_role("viewer"))])
+@router.get("/{session_id}", dependencies=[Depends(require_role("viewer"))], response_model=SessionDetail, **RESPONSE)
 def get_one(session: Session) -> dict[str, Any]:
     return session.detail()
 
@@ -109,43 +120,37 @@ def delete_session(session_id: str, manager: Manager) -> Response:
     return Response(status_code=204)
 
 
-@router.post("/{session_id}/start", dependencies=[Depends(require_role("operator"))])
+@router.post("/{session_id}/start", dependencies=[Depends(require_role("operator"))], response_model=SessionStatus, **RESPONSE)
 def start(session_id: str, manager: Manager) -> dict[str, Any]:
     return manager.start(session_id).status()
 
 
-@router.post("/{session_id}/pause", dependencies=[Depends(require_role("operator"))])
+@router.post("/{session_id}/pause", dependencies=[Depends(require_role("operator"))], response_model=SessionStatus, **RESPONSE)
 def pause(session: Session) -> dict[str, Any]:
     session.pause()
     return session.status()
 
 
-@router.post("/{session_id}/resume", dependencies=[Depends(require_role("operator"))])
+@router.post("/{session_id}/resume", dependencies=[Depends(require_role("operator"))], response_model=SessionStatus, **RESPONSE)
 def resume(session: Session) -> dict[str, Any]:
     session.resume()
     return session.status()
 
 
-@router.post("/{session_id}/stop", dependencies=[Depends(require_role("operator"))])
+@router.post("/{session_id}/stop", dependencies=[Depends(require_role("operator"))], response_model=SessionStatus, **RESPONSE)
 def stop(session: Session) -> dict[str, Any]:
     session.stop()
     return session.status()
 
 
-class Viewing(BaseModel):
-    id: str = Field(description="the session now shown")
-    view: str = Field(description="the page's view that shows it")
-    viewing: bool = True
-
-
-@router.post("/{session_id}/view", response_model=Viewing, dependencies=[Depends(require_role("viewer"))])
-def view(session: Session, viewer: ViewerDep, view: ViewParam = DEFAULT_VIEW) -> Viewing:
+@router.post("/{session_id}/view", dependencies=[Depends(require_role("viewer"))], response_model=Viewing, **RESPONSE)
+def view(session: Session, viewer: ViewerDep, view: ViewParam = DEFAULT_VIEW) -> dict[str, Any]:
     """Show this session in one page's 3D view (`view`, the page's own id); other pages keep theirs."""
     viewer.show(view, session)
-    return Viewing(id=session.id, view=view)
+    return {"id": session.id, "view": view, "viewing": True}
 
 
-@router.get("/{session_id}/events", response_class=EventSourceResponse, dependencies=[Depends(require_role("viewer"))])
+@router.get("/{session_id}/events", response_class=EventSourceResponse, dependencies=[Depends(require_role("viewer"))], responses=_EVENTS)
 async def events(session: Session, request: Request) -> AsyncIterable[ServerSentEvent]:
     """Server-sent events: `status` (progress, mode, S1/S2) when it changes, each `knot`, `state`, `end`.
 

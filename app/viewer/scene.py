@@ -35,7 +35,7 @@ from app.parts.geometry import line_of, ray_mesh_hit_mm, true_contour_mm
 from app.viewer.camera import PRESETS, CameraPose, frame_work
 from app.viewer.view_ids import DEFAULT_VIEW, VIEW_ID_RE, check_view_id
 from sim.path import Knot
-from sim.robot import GROUP_TABLE, TCP_SITE, build_scene, home_data
+from sim.robot import GROUP_TABLE, build_scene, home_data
 
 log = logging.getLogger(__name__)
 
@@ -176,9 +176,12 @@ def knot_points_mm(knots: list[dict]) -> tuple[np.ndarray, np.ndarray]:
 
 
 def knot_colors(knots: list[dict]) -> np.ndarray:
-    """(n, 3) RGB per knot: a knot the algorithm did not measure (`measured: false`) is drawn apart from measured ones."""
-    measured = np.array([k.get("measured", True) is not False for k in knots], dtype=bool)
-    return np.where(measured[:, None], np.array(_KNOT_COLOR, np.uint8), np.array(_UNMEASURED_COLOR, np.uint8))
+    """(n, 3) RGB per knot: where a search did not find sensor 1's switching height (`measured: false`
+    in a run that measured others) the knot is drawn apart, as the page's plots ring it. Table 1
+    measures none by that rule, so a run without a single measured knot is drawn as the paper's."""
+    any_measured = any(k.get("measured") is True for k in knots)
+    apart = np.array([any_measured and k.get("measured") is False for k in knots], dtype=bool).reshape(-1)
+    return np.where(apart[:, None], np.array(_UNMEASURED_COLOR, np.uint8), np.array(_KNOT_COLOR, np.uint8))
 
 
 def _segments(points: np.ndarray) -> np.ndarray:
@@ -205,17 +208,21 @@ class Pose:
     beams_on: tuple[bool, ...]
 
 
-def take_pose(model: mujoco.MjModel, data: mujoco.MjData, beams_mm: list | None = None) -> Pose:
-    """Copy what the viewer draws out of `data` (call it in the thread that steps `data`)."""
-    sid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, TCP_SITE)
-    tcp = wxyz = None
-    if sid >= 0:
-        tcp = data.site_xpos[sid].copy()
-        wxyz = np.zeros(4)
-        mujoco.mju_mat2Quat(wxyz, data.site_xmat[sid])
-    beams = beams_mm or []
+def take_pose(engine: Any) -> Pose:
+    """Copy what the viewer draws out of a running engine (call it in the thread that steps it)."""
+    tcp, wxyz = engine.tcp_frame_m()
+    beams = engine.beams_mm()
     pts = np.array([[b[0], b[1]] for b in beams], dtype=np.float32).reshape(-1, 2, 3) * MM
-    return Pose(model, data.xpos.copy(), data.xquat.copy(), tcp, wxyz, pts, tuple(bool(b[2]) for b in beams))
+    data = engine.data
+    return Pose(engine.model, data.xpos.copy(), data.xquat.copy(), np.array(tcp, dtype=float),
+                np.array(wxyz, dtype=float), pts, tuple(bool(b[2]) for b in beams))
+
+
+def home_pose() -> Pose:
+    """The arm at its home keyframe, before any session: no tool frame or beams to draw."""
+    model = build_scene()
+    data = home_data(model)
+    return Pose(model, data.xpos.copy(), data.xquat.copy(), None, None, np.zeros((0, 2, 3), np.float32), ())
 
 
 # --- one page's view ----------------------------------------------------------------------------
@@ -236,7 +243,6 @@ class ClientNodes:
     workpiece: Any = None
     knot_count: int = -1
     beam_states: tuple | None = None
-    tcp_site_known: bool = False
     beams: Any = None
     true_contour: Any = None
     trace: Any = None
@@ -312,8 +318,7 @@ class Viewer:
         self.frames = 0
         self.busy_s = 0.0  # wall time spent inside push_frame, for the benchmarks
         self.frame_costs_s: deque[float] = deque(maxlen=20_000)
-        model = build_scene()
-        self._home = take_pose(model, home_data(model))
+        self._home = home_pose()
         self._configure_server()
         self.preview(DEFAULT_VIEW, default_workpiece)
         self.server.on_client_connect(self._on_connect)
@@ -450,7 +455,7 @@ class Viewer:
     def push_frame(self, managed: Any, engine: Any, force: bool = False) -> None:
         """The session's worker thread, every frame period: copy its pose, draw it into the views showing it."""
         t0 = time.perf_counter()
-        pose = take_pose(engine.model, engine.data, engine.beams_mm())
+        pose = take_pose(engine)
         self._poses[managed] = pose
         with self._views_lock:
             views = [v for v in self._views.values() if v.session_id == managed.id and v.clients]
