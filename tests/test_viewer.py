@@ -127,15 +127,27 @@ def test_show_reads_no_engine_data_outside_the_worker(server):
 
     readers: set[str] = set()
 
-    class Watched(TeachSession):
-        @property
-        def data(self):
+    def note(name: str) -> None:
+        if name == "data":
             readers.add(threading.current_thread().name)
-            return self.__dict__["data"]
 
-        @data.setter
-        def data(self, value):
-            self.__dict__["data"] = value
+    class Watched(TeachSession):
+        """A real teaching engine that notes which threads reach its MjData (its own or its rig's)."""
+
+        def __init__(self, *args, **kwargs):
+            super().__init__(*args, **kwargs)
+            rig = self.rig
+
+            class WatchedRig(type(rig)):
+                def __getattribute__(self, name):
+                    note(name)
+                    return super().__getattribute__(name)
+
+            rig.__class__ = WatchedRig  # the line's constants (start, yaw) stay readable from anywhere
+
+        def __getattribute__(self, name):
+            note(name)
+            return super().__getattribute__(name)
 
     manager = app.state.sessions
     session = manager.create({"workpiece_id": "semicircle"}, speed=1.0)
