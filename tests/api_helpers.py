@@ -39,12 +39,28 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
+def wait_healthy(base: str, timeout_s: float, dead: Any) -> None:
+    """Until GET /api/health answers 200; RuntimeError when `dead()` names why the server stopped, or at the timeout."""
+    import httpx
+
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        why = dead()
+        if why:
+            raise RuntimeError(why)
+        try:
+            if httpx.get(f"{base}/api/health", timeout=1).status_code == 200:
+                return
+        except httpx.HTTPError:
+            time.sleep(0.05)
+    raise RuntimeError(f"{base} did not answer /api/health within {timeout_s:.0f} s")
+
+
 @contextmanager
 def live_server(data_dir, **settings) -> Iterator[tuple[str, Any]]:
     """The real app under uvicorn on a free loopback port (websockets included): (base URL, app)."""
     import threading
 
-    import httpx
     import uvicorn
 
     from app.main import create_app
@@ -58,15 +74,7 @@ def live_server(data_dir, **settings) -> Iterator[tuple[str, Any]]:
     thread = threading.Thread(target=server.run, daemon=True)
     thread.start()
     url = f"http://127.0.0.1:{port}"
-    deadline = time.monotonic() + 30
-    while time.monotonic() < deadline:
-        try:
-            if httpx.get(f"{url}/api/health", timeout=1).status_code == 200:
-                break
-        except httpx.HTTPError:
-            time.sleep(0.1)
-    else:
-        raise RuntimeError("uvicorn did not come up")
+    wait_healthy(url, 30, lambda: None if thread.is_alive() else "uvicorn stopped")
     try:
         yield url, app
     finally:
@@ -90,25 +98,13 @@ def served(data_dir, *extra: str) -> Iterator[tuple[str, Any]]:
     import sys
     from pathlib import Path
 
-    import httpx
-
     port = free_port()
     exe = Path(sys.executable).with_name("contour-teach")
     proc = subprocess.Popen([str(exe), "serve", "--port", str(port), "--data-dir", str(data_dir),
                              "--log-level", "warning", *extra], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     base = f"http://127.0.0.1:{port}"
     try:
-        deadline = time.monotonic() + 60
-        while time.monotonic() < deadline:
-            if proc.poll() is not None:
-                raise RuntimeError(f"contour-teach serve exited with {proc.returncode}")
-            try:
-                if httpx.get(f"{base}/api/health", timeout=1).status_code == 200:
-                    break
-            except httpx.HTTPError:
-                time.sleep(0.05)
-        else:
-            raise RuntimeError("contour-teach serve did not come up")
+        wait_healthy(base, 60, lambda: None if proc.poll() is None else f"serve exited with {proc.returncode}")
         yield base, proc
     finally:
         proc.terminate()

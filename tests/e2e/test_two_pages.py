@@ -1,0 +1,84 @@
+"""Two browsers (two Playwright contexts) teaching two parts at once: each page's 3D view shows its own session.
+
+How the test knows: every websocket frame each page's viewer receives is decoded (tests/viser_probe.py),
+so it sees which scene nodes reached which browser, and GET /api/viewer/views/<view> says what the server
+draws into each page's view; the plots are read while the sessions still run.
+"""
+
+from __future__ import annotations
+
+import httpx
+import pytest
+
+from tests.e2e.test_page import base_url, browser  # noqa: F401  (pytest fixtures)
+from tests.viser_probe import decode_frame
+
+pytestmark = pytest.mark.browser
+
+
+def open_page(browser, base_url, part: str):
+    context = browser.new_context(viewport={"width": 1000, "height": 900})
+    page = context.new_page()
+    page.received = {}  # node name -> created minus removed, from the viewer's own websocket frames
+
+    def watch(ws):
+        if "/viser/ws/" not in ws.url:
+            return
+
+        def frame(payload):
+            if isinstance(payload, (bytes, bytearray)):
+                for msg in decode_frame(bytes(payload)):
+                    name = msg.get("name")
+                    if msg.get("type") == "RemoveSceneNodeMessage":
+                        page.received[name] = page.received.get(name, 0) - 1
+                    elif "props" in msg and name:
+                        page.received[name] = page.received.get(name, 0) + 1
+
+        ws.on("framereceived", frame)
+
+    page.on("websocket", watch)
+    page.goto(base_url + "/")
+    page.wait_for_selector("body[data-parts='1']")
+    page.select_option("#workpiece_id", part)
+    page.fill("#speed", "2")
+    page.fill("#length_mm", "30")
+    return context, page
+
+
+def shown(page) -> set[str]:
+    return {n for n, c in page.received.items() if c > 0 and n.startswith("/workpiece/")}
+
+
+def test_two_pages_teach_two_parts_at_once_each_in_its_own_view(base_url, browser):
+    (ca, a), (cb, b) = open_page(browser, base_url, "semicircle"), open_page(browser, base_url, "step")
+    try:
+        views = {p: p.get_attribute("#viewer-frame", "data-view") for p in (a, b)}
+        assert views[a] != views[b]
+        a.click("#btn-start")
+        b.click("#btn-start")
+        a.wait_for_selector("#state[data-state='running']", timeout=60_000)
+        b.wait_for_selector("#state[data-state='running']", timeout=60_000)
+        running = [s for s in httpx.get(f"{base_url}/api/sessions").json() if s["state"] == "running"]
+        assert {s["workpiece_id"] for s in running} == {"semicircle", "step"}  # both at once
+        # the plots grow while the sessions run, not only at the end
+        a.wait_for_function("Number(document.querySelector('#plot-contour').dataset.knots || 0) > 0 "
+                            "&& document.querySelector('#state').dataset.state === 'running'", timeout=60_000)
+        for page, part in ((a, "semicircle"), (b, "step")):
+            page.wait_for_selector("#state[data-state='done']", timeout=120_000)
+            sid = page.inner_text("#session-id")
+            state = httpx.get(f"{base_url}/api/viewer/views/{views[page]}").json()
+            assert state["session_id"].startswith(sid) and state["workpiece_id"] == part
+            assert state["clients"] == 1 and state["frames_sent"] > 0
+            detail = httpx.get(f"{base_url}/api/sessions/{state['session_id']}").json()
+            assert state["knots_drawn"] == len(detail["knots"]) > 3
+        # what each browser received: its own part; the other page's never reached it
+        assert any(n.startswith("/workpiece/semicircle") for n in shown(a)) and len(shown(a)) == 1
+        assert any(n.startswith("/workpiece/step") for n in shown(b)) and len(shown(b)) == 1
+        assert not any(n.startswith("/workpiece/step") for n in a.received)
+        # the camera framed the work: the view looks at the part's line, not at the arm's base
+        for page in (a, b):
+            cam = httpx.get(f"{base_url}/api/viewer/views/{views[page]}").json()["camera"]
+            assert 330 <= cam["look_at_mm"][0] <= 470 and abs(cam["look_at_mm"][1]) <= 60
+    finally:
+        ca.close()
+        cb.close()
