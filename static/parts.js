@@ -309,6 +309,26 @@ async function pollPicks() {
   }
 }
 
+// The units and up axes an upload may be read in, from the server's one list (GET /api/meta).
+async function loadUploadChoices() {
+  const up = (await api("GET", "/api/meta")).upload;
+  const fill = (id, items, chosen) => {
+    $(id).replaceChildren(...items.map(([value, text]) => {
+      const o = document.createElement("option");
+      o.value = value;
+      o.textContent = text;
+      return o;
+    }));
+    $(id).value = chosen;
+  };
+  const units = up.units.map((u) => [u.name, `${u.name} (${u.summary})`]);
+  const axes = up.up_axes.map((a) => [a.name, a.summary]);
+  fill("upload-units", units, up.default_units);
+  fill("place-units", units, up.default_units);
+  fill("upload-up_axis", axes, up.default_up_axis);
+  fill("place-up_axis", axes, up.default_up_axis);
+}
+
 function initParts() {
   $("btn-upload").onclick = upload;
   $("btn-place").onclick = placeFromForm;
@@ -319,7 +339,8 @@ function initParts() {
   const wait = setInterval(() => {
     if (document.body.dataset.ready !== "1") return;
     clearInterval(wait);
-    loadParts().then(() => { document.body.dataset.parts = "1"; }).catch((e) => showError(e.message));
+    Promise.all([loadUploadChoices(), loadParts()])
+      .then(() => { document.body.dataset.parts = "1"; }).catch((e) => showError(e.message));
   }, 50);
 }
 
