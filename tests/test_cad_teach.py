@@ -23,7 +23,7 @@ def taught(key: str, algorithm: str) -> tuple[dict, int]:
     loaded = load_user_mesh(sample.file_bytes(), "stl", units=sample.units, up_axis=sample.up_axis)
     wp = workpiece_from_mesh(loaded, Placement(x_mm=PART_X_MM), workpiece_id=key, name=key)
     config = TeachConfig.from_dict({"workpiece_id": key, "algorithm": algorithm,
-                                    "path": {"length_mm": wp.length_mm, "max_steps": 5000}})
+                                    "path": {"length_mm": wp.length_mm}})  # the move limit scaled to the contour
     session = TeachSession(config, workpiece=wp)
     return session.run(), session.moves
 
