@@ -9,7 +9,7 @@ STAMP := $(VENV)/.installed
 $(STAMP): pyproject.toml
 	$(PY) -m venv $(VENV)
 	$(BIN)/pip install --quiet --upgrade pip
-	$(BIN)/pip install --quiet -e '.[test]'
+	$(BIN)/pip install --quiet -e '.[test,cluster]'
 	touch $(STAMP)
 
 setup: $(STAMP)
@@ -22,6 +22,7 @@ teach: setup
 
 test: setup
 	bash scripts/ensure-chromium
+	bash scripts/ensure-postgresql
 	$(BIN)/python -m pytest -q
 
 bench: setup

@@ -21,6 +21,8 @@ from app.sessions.manager import CapReached, InvalidTransition, SessionError, Se
 from app.sessions.playback_runs import PlaybackRefused
 from app.store.database import ProgramNotFound
 from app.store.documents import DocumentError
+from app.store.studies import StudyNotFound
+from app.studies.jobs import StudyConflict, StudyRefused
 from sim.errors import (
     ConfigError,
     ContourTeachError,
@@ -82,6 +84,10 @@ STATUS: dict[type[Exception], int] = {
     BodyTooLarge: 413,
     MediaTypeUnsupported: 415,
     RequestInvalid: 422,
+    # studies
+    StudyNotFound: 404,
+    StudyRefused: 422,
+    StudyConflict: 409,
 }
 
 
