@@ -118,3 +118,26 @@ def test_cap_cancel_and_resume_redo_nothing(tmp_path):
         keys = [r["run_key"] for r in done["rows"]]
         assert done["state"] == "done" and len(keys) == len(set(keys)) == 9 and kept <= set(keys)
         assert c.post(f"/api/studies/{sid}/resume").status_code == 409
+
+
+def test_a_study_on_an_uploaded_part_and_the_cli_on_its_stored_id(tmp_path, capsys):
+    """An upload is a part like the built-ins: through the API by its id, on the command line by its id with --data-dir."""
+    from app.cli import main
+    from sim.studies.examples import write_example_meshes
+
+    stl = write_example_meshes(tmp_path / "parts")[0].read_bytes()  # bump.stl
+    settings = Settings(data_dir=tmp_path / "data", study_backend="serial")
+    with TestClient(create_app(settings)) as c:
+        up = c.post("/api/workpieces", files={"file": ("bump.stl", stl, "application/octet-stream")})
+        assert up.status_code == 201, up.text
+        wid = up.json()["id"]
+        sid = c.post("/api/studies", json={"parts": [wid], "grid": {"sdd_mm": [2.0, 4.0], "dx_mm": [10.0]}}).json()["id"]
+        done = wait_study(c, sid)
+        assert done["state"] == "done" and [r["part"] for r in done["rows"]] == [wid, wid]
+        api_mse = [r["mse_mm2"] for r in done["rows"]]
+    out = tmp_path / "cli"
+    assert main(["study", wid, "--data-dir", str(tmp_path / "data"), "--sdd-mm", "2,4", "--dx-mm", "10",
+                 "--backend", "serial", "--out", str(out), "--quiet"]) == 0
+    assert f"best on {wid}: SDD" in capsys.readouterr().out
+    cli_mse = [float(r["mse_mm2"]) for r in csv.DictReader((out / "rows.csv").open())]
+    assert cli_mse == api_mse  # the same stored part, the same runs
