@@ -27,7 +27,7 @@ from tests.api_helpers import live_server, rss_mb, served  # noqa: E402
 from tests.meshes import FACES_400K_N, dense_part_stl  # noqa: E402
 
 PAGES = 8
-WINDOW_S = 10.0
+WINDOW_S = 8.0
 GOAL_HZ = 20.0
 GOAL_RSS_MB = 300.0
 GOAL_START_S = 2.0
@@ -49,12 +49,16 @@ def probes_child(base: str, views: list[str], window_s: float) -> None:
     print("ready", flush=True)
     sys.stdin.readline()
     t0 = time.perf_counter()
-    counts0 = [len(p.pose_times) for p in probes]
     bytes0 = [p.bytes_received for p in probes]
     time.sleep(window_s)
-    dt = time.perf_counter() - t0
-    out = [{"hz": (len(p.pose_times) - c) / dt, "kb_s": (p.bytes_received - b) / dt / 1e3, "error": p.error}
-           for p, c, b in zip(probes, counts0, bytes0)]
+    t1 = time.perf_counter()
+    out = []
+    for p, b in zip(probes, bytes0):
+        # Over the part of the window the page's session moved the arm (a session may end inside it).
+        times = [t for t in p.pose_times if t0 <= t <= t1]
+        span = times[-1] - times[0] if len(times) > 1 else float("nan")
+        out.append({"hz": (len(times) - 1) / span if len(times) > 1 else 0.0, "moving_s": span,
+                    "kb_s": (p.bytes_received - b) / (t1 - t0) / 1e3, "error": p.error})
     for p in probes:
         p.close()
     print(json.dumps(out), flush=True)
@@ -150,8 +154,8 @@ def main() -> int:
     r = shared_sessions()
     hz = [p["hz"] for p in r["pages"]]
     for i, p in enumerate(r["pages"]):
-        print(f"page {i}: {p['hz']:5.1f} Hz received ({p['hz'] / GOAL_HZ:4.2f} x the {GOAL_HZ:.0f} Hz goal), "
-              f"{p['kb_s']:6.1f} kB/s{'  ERROR ' + p['error'] if p['error'] else ''}")
+        print(f"page {i}: {p['hz']:5.1f} Hz received ({p['hz'] / GOAL_HZ:4.2f} x the {GOAL_HZ:.0f} Hz goal) over the "
+              f"{p['moving_s']:.1f} s its arm moved, {p['kb_s']:6.1f} kB/s{'  ERROR ' + p['error'] if p['error'] else ''}")
     print(f"slowest page {min(hz):.1f} Hz = {min(hz) / GOAL_HZ:.2f} x goal; mean {statistics.mean(hz):.1f} Hz")
     per_frame_ms = r["busy_s"] / max(r["frames"], 1) * 1e3
     budget_ms = 1e3 / 30.0 / PAGES

@@ -18,6 +18,8 @@ pytestmark = pytest.mark.browser
 
 def open_page(browser, base_url, part: str):
     context = browser.new_context(viewport={"width": 1000, "height": 900})
+    # Two software-WebGL viewers share the page threads of a loaded 2-core box: actions may wait long.
+    context.set_default_timeout(120_000)
     page = context.new_page()
     page.received = {}  # node name -> created minus removed, from the viewer's own websocket frames
 
