@@ -74,10 +74,13 @@ def test_cli_imports_a_vplus_program_and_vplus_run_runs_it(tmp_path, short_doc, 
     doc_file.write_text(json.dumps(short_doc))
     v2 = tmp_path / "run.v2"
     assert cli_main(["export", str(doc_file), "--format", "vplus", "--out", str(v2)]) == 0
-    assert cli_main(["vplus", "run", str(v2), "--workpiece", "semicircle", "--json", str(tmp_path / "r.json")]) == 0
+    assert cli_main(["vplus", "run", str(v2), "--workpiece", "semicircle", "--json", str(tmp_path / "r.json"),
+                     "--taught", str(doc_file)]) == 0
     out = capsys.readouterr().out
     n = len(short_doc["knots"])
     assert f"MOVES/MOVE only: {n} reached" in out
+    worst = float(out.split(f"from the {n} taught knots of run.json: max ")[1].split()[0])
+    assert worst <= 0.01
     report = json.loads((tmp_path / "r.json").read_text())
     assert report["fault"] is None and report["deviation"]["max_mm"] <= 0.01
     assert cli_main(["import", str(v2), "--data-dir", str(tmp_path / "data"), "--name", "from v2"]) == 0

@@ -7,6 +7,8 @@ import json
 import sys
 from pathlib import Path
 
+import numpy as np
+
 from sim.config import ConfigError, Placement
 
 
@@ -39,6 +41,14 @@ def _run(args: argparse.Namespace) -> int:
         report = run_under_physics(text, workpiece)
     except VplusError as exc:  # it did not parse: nothing ran
         return _fail(f"{args.file}:{exc}")
+    taught = None
+    if args.taught is not None:
+        from app.store.documents import DocumentError, parse_document
+
+        try:
+            taught = parse_document(args.taught.read_bytes())["knots"]
+        except (OSError, DocumentError) as exc:
+            return _fail(f"--taught {args.taught}: {exc}")
     if args.json is not None:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(report.to_dict(), indent=2))
@@ -56,6 +66,16 @@ def _run(args: argparse.Namespace) -> int:
             if workpiece is not None:
                 row += f" {z - float(workpiece.height_mm(x, y)):13.3f}"
             print(row)
+        moves = [r.reached_pose[2] for r in report.reached if r.verb in ("MOVE", "MOVES")]
+        if len(moves) > 1:
+            from sim.exports.fitted import RIPPLE_EPS_MM, reversals
+
+            print(f"z reversals along the locations reached: {reversals(np.array(moves))} "
+                  f"(turns of more than {RIPPLE_EPS_MM} mm)")
+        if taught is not None:
+            d = report.from_knots(taught)
+            print(f"from the {d['n']} taught knots of {args.taught.name}: max {d['max_mm']:.4f} mm, "
+                  f"rms {d['rms_mm']:.4f} mm (each knot to the path run)")
         for label, verbs in (("every location", None), ("MOVES/MOVE only", ("MOVES", "MOVE"))):
             d = report.deviation(verbs)
             if d is not None:
@@ -83,6 +103,9 @@ def add_vplus_parser(subparsers: argparse._SubParsersAction) -> None:
     r.add_argument("--part-x-mm", type=float, default=400.0, help="part centre x on the table [mm] (default 400)")
     r.add_argument("--part-y-mm", type=float, default=0.0, help="part centre y on the table [mm] (default 0)")
     r.add_argument("--part-yaw-deg", type=float, default=0.0, help="part rotation about Z [deg] (default 0)")
+    r.add_argument("--taught", type=Path, default=None, metavar="PATH.json",
+                   help="the path document the program came from: also report each taught knot's distance "
+                        "from the path run (for a fitted program, its deviation from the knots)")
     r.add_argument("--json", type=Path, default=None, help="write the report (every location, deviation, fault) here")
     r.add_argument("--quiet", action="store_true", help="no table; the exit status and errors only")
     r.set_defaults(func=_run)

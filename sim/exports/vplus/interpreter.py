@@ -123,6 +123,24 @@ class RunReport:
         return {"n": int(d.size), "max_mm": float(d.max()), "rms_mm": float(math.sqrt(float(np.mean(d ** 2)))),
                 "j3_min_mm": float(min(j3)), "j3_max_mm": float(max(j3))}
 
+    def from_knots(self, knots: list[dict[str, Any]]) -> dict[str, float] | None:
+        """Each taught knot's distance from the path the arm took (the polyline through the MOVE/MOVES rest
+        poses) [mm]: the deviation of what ran from what was taught, fitted or not."""
+        pts = np.array([r.reached_pose[:3] for r in self.reached if r.verb in ("MOVE", "MOVES")])
+        if len(pts) == 0 or not knots:
+            return None
+        a, ab = pts[:-1], np.diff(pts, axis=0)
+        d = []
+        for k in knots:
+            q = np.array([k["x_mm"], k["y_mm"], k["z_mm"]], dtype=float)
+            if len(pts) == 1:
+                d.append(float(np.linalg.norm(q - pts[0])))
+                continue
+            u = np.clip(np.einsum("ij,ij->i", q - a, ab) / np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-12), 0, 1)
+            d.append(float(np.min(np.linalg.norm(a + u[:, None] * ab - q, axis=1))))
+        arr = np.array(d)
+        return {"n": int(arr.size), "max_mm": float(arr.max()), "rms_mm": float(math.sqrt(float(np.mean(arr ** 2))))}
+
     def to_dict(self) -> dict[str, Any]:
         return {"program": self.program, "reached": [r.to_dict() for r in self.reached],
                 "deviation": self.deviation(), "fault": None if self.fault is None else str(self.fault),
