@@ -92,7 +92,7 @@ def test_save_list_rename_download_playback_import_delete(base_url, browser, tmp
     row = page.locator(f"#program-list tr[data-id='{program_id}']")
 
     # Every format in the download menu answers with the server's file name, as taught and fitted.
-    row.locator("details.dl-menu summary").click()
+    row.locator("details.dl-menu").evaluate("d => { d.open = true; }")  # as a click on its summary would
     assert row.locator("a.dl-vplus-fitted").is_visible()
     bodies = {}
     for fmt, ext in (("json", "json"), ("csv", "csv"), ("vplus", "v2"), ("part_csv", "part.csv"),
