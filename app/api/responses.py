@@ -94,6 +94,8 @@ class SessionStatus(Out):
     s2: bool | None = None
     knot_count: int
     error: str | None = None
+    partial: bool | None = Field(None, description="the run stopped before the contour's end (a fault, e.g. the move "
+                                                   "limit) and keeps the knots it has")
 
 
 class SessionSummary(SessionStatus):
@@ -138,6 +140,13 @@ class WorkpieceRow(Out):
     length_mm: float
 
 
+class PlaceOffer(Out):
+    """A change a part's warnings suggest: the page's one-click button, sent as PATCH /api/workpieces/{id}."""
+
+    label: str = Field(description="what the button says, e.g. 'Read it in inches (127 × 63.5 × 34.92 mm)'")
+    change: dict[str, Any] = Field(description="the PATCH body: units, up_axis, x_mm, y_mm and/or yaw_deg")
+
+
 class WorkpieceDetail(WorkpieceRow):
     """A part with its faces, placement, warnings and (for uploads) how its file is read."""
 
@@ -148,6 +157,7 @@ class WorkpieceDetail(WorkpieceRow):
     up_axis: str | None = None
     unit_suggestion: dict[str, Any] | None = None
     suggested_placement: PlacementOut | None = None
+    offers: list[PlaceOffer] | None = Field(None, description="the changes the warnings suggest, one click each")
     source: dict[str, Any] | None = None
     created_at: float | None = None
 
