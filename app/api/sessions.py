@@ -14,8 +14,10 @@ from app.api.deps import ManagerDep as Manager
 from app.api.deps import SessionDep as Session
 from app.api.deps import ViewerDep
 from app.api.responses import RESPONSE, SessionDetail, SessionStatus, SessionSummary, TeachParams, Viewing
+from app.api.viewer import ViewParam
 from app.auth.roles import require_role
 from app.sessions.manager import TERMINAL_STATES
+from app.viewer.view_ids import DEFAULT_VIEW
 from sim.algorithms import ALGORITHMS, algorithm_summaries
 from sim.config import MAX_MOVES_RANGE, SENSOR_PRESETS
 
@@ -142,10 +144,10 @@ def stop(session: Session) -> dict[str, Any]:
 
 
 @router.post("/{session_id}/view", dependencies=[Depends(require_role("viewer"))], response_model=Viewing, **RESPONSE)
-def view(session: Session, viewer: ViewerDep) -> dict[str, Any]:
-    """Make the shared 3D viewer show this session."""
-    viewer.show(session)
-    return {"id": session.id, "viewing": True}
+def view(session: Session, viewer: ViewerDep, view: ViewParam = DEFAULT_VIEW) -> dict[str, Any]:
+    """Show this session in one page's 3D view (`view`, the page's own id); other pages keep theirs."""
+    viewer.show(view, session)
+    return {"id": session.id, "view": view, "viewing": True}
 
 
 @router.get("/{session_id}/events", response_class=EventSourceResponse, dependencies=[Depends(require_role("viewer"))], responses=_EVENTS)

@@ -16,6 +16,7 @@ from starlette.datastructures import UploadFile
 from starlette.formparsers import MultiPartException, MultiPartParser
 
 from app.api.deps import CatalogueDep, LibraryDep, ManagerDep, SettingsDep, StoreDep, ViewerDep, WorkpieceDep
+from app.api.deps import get_workpiece as find_workpiece
 from app.api.errors import BodyTooLarge, MediaTypeUnsupported, RequestInvalid
 from app.api.responses import RESPONSE, Previewing, WorkpieceDeletedOut, WorkpieceDetail, WorkpieceRow, download
 from app.auth.roles import NOT_FOUND, Principal, require_role
@@ -26,6 +27,8 @@ from app.store.documents import clean_name
 from app.store.downloads import content_disposition, safe_filename
 from sim.config import RANGES, ConfigError, Placement
 from sim.errors import MeshFormatUnsupported
+from app.api.viewer import ViewParam
+from app.viewer.view_ids import DEFAULT_VIEW
 from sim.parts.mesh_formats import FILE_TYPES
 from sim.parts.mesh_loading import load_user_mesh
 from sim.parts.orientation import DEFAULT_UP_AXIS, UP_AXIS_CHOICES, check_up_axis
@@ -144,7 +147,7 @@ OwnerOnly = [Depends(require_role("operator", owner_of=part_owner))]
 @router.get("", dependencies=[Depends(require_role("viewer"))], response_model=list[WorkpieceRow], **RESPONSE)
 def list_workpieces(catalogue: CatalogueDep) -> list[dict[str, Any]]:
     """Built-ins first, then uploads in the order they came."""
-    return [_row(wp) for wp in catalogue.values()]
+    return [_row(wp) for wp in catalogue.listings()]  # no mesh is read to list them
 
 
 # --- upload -----------------------------------------------------------------------------------------
@@ -285,8 +288,8 @@ def download_mesh(wp: WorkpieceDep) -> Response:
 
 
 @router.delete("/{workpiece_id}", dependencies=OwnerOnly, response_model=WorkpieceDeletedOut, **RESPONSE)
-def delete_workpiece(wp: WorkpieceDep, manager: ManagerDep, store: StoreDep, library: LibraryDep,
-                     catalogue: CatalogueDep) -> dict[str, Any]:
+def delete_workpiece(workpiece_id: str, manager: ManagerDep, store: StoreDep, library: LibraryDep,
+                     catalogue: CatalogueDep, viewer: ViewerDep) -> dict[str, Any]:
     """Delete an uploaded part (its mesh files go); built-ins cannot be deleted (409).
 
     Programs taught on the part are kept: each holds its full path document (knots, metrics and the
@@ -294,12 +297,15 @@ def delete_workpiece(wp: WorkpieceDep, manager: ManagerDep, store: StoreDep, lib
     marked as deleted (GET /api/workpieces/{id} answers 410 naming it), and the answer says how many
     programs refer to it. A session still created, running or paused on the part must be stopped first (409).
     """
-    workpiece_id = wp.id
-    if wp.kind != "upload":
-        raise WorkpieceLocked(f"{wp.name!r} is a built-in part and cannot be deleted; only uploaded parts can")
+    if workpiece_id in catalogue.builtins:
+        name = catalogue.builtins[workpiece_id].name
+        raise WorkpieceLocked(f"{name!r} is a built-in part and cannot be deleted; only uploaded parts can")
+    if workpiece_id not in catalogue:
+        find_workpiece(workpiece_id, catalogue, library)  # 410 for one deleted before, else 404
     kept = _refuse_if_used(manager, store, workpiece_id, "deleted")
-    catalogue.pop(workpiece_id, None)
-    tomb = library.delete(workpiece_id, kept)
+    tomb = library.delete(workpiece_id, kept)  # no mesh is read to delete a part
+    viewer.forget_workpiece(workpiece_id)  # its mesh leaves every page's view
+    catalogue.evict(workpiece_id)  # last: the memory goes back once the views let go too
     return {"id": workpiece_id, "name": tomb["name"], "deleted": True, "programs_kept": kept}
 
 
@@ -320,7 +326,7 @@ class PlaceIn(BaseModel):
 
 @router.patch("/{workpiece_id}", dependencies=OwnerOnly, response_model=WorkpieceDetail, **RESPONSE)
 def place_again(wp: WorkpieceDep, body: PlaceIn, manager: ManagerDep, store: StoreDep, library: LibraryDep,
-                catalogue: CatalogueDep) -> dict[str, Any]:
+                catalogue: CatalogueDep, viewer: ViewerDep) -> dict[str, Any]:
     """Re-read a stored upload in other units, turned to another up axis, or placed elsewhere (same id, no new upload).
 
     What the upload's warnings offer in one click (the unit its size suggests, a centre in reach,
@@ -345,6 +351,7 @@ def place_again(wp: WorkpieceDep, body: PlaceIn, manager: ManagerDep, store: Sto
     workpiece, _ = library.replace(workpiece_id, units=units, up_axis=body.up_axis or frame["up_axis"],
                                    placement=placement)
     catalogue[workpiece_id] = workpiece
+    viewer.forget_workpiece(workpiece_id)  # views showing it drop the mesh at its old place
     return _detail(library, workpiece)
 
 
@@ -369,8 +376,9 @@ class PreviewIn(BaseModel):
 
 
 @router.post("/{workpiece_id}/preview", dependencies=[Depends(require_role("viewer"))], response_model=Previewing, **RESPONSE)
-def preview(wp: WorkpieceDep, viewer: ViewerDep, body: PreviewIn | None = None) -> dict[str, Any]:
-    """Show the part (and the line to teach) in the 3D viewer without a session; clicks on it become picks."""
+def preview(wp: WorkpieceDep, viewer: ViewerDep, body: PreviewIn | None = None,
+            view: ViewParam = DEFAULT_VIEW) -> dict[str, Any]:
+    """Show the part (and the line to teach) in one page's 3D view (`view`) without a session; clicks on it become picks."""
     body = body or PreviewIn()
-    viewer.preview(wp, body.start_mm, body.end_mm)
+    viewer.preview(view, wp, body.start_mm, body.end_mm)
     return {"id": wp.id, "previewing": True}
