@@ -182,7 +182,8 @@ class TeachSession:
                                           "raise it or shorten the contour")
         if self.phase == "start":
             self._execute(np.eye(4), initial=True)
-            self.phase = "approach"
+            # An algorithm that searches down from the approach height itself skips Table 1's descent.
+            self.phase = "follow" if getattr(self.algorithm, "drives_approach", False) else "approach"
             self._read_sensors()
             return None
         if self.phase == "approach":
@@ -197,7 +198,7 @@ class TeachSession:
                 return self._record(t4m, "approach")
             return None
         move = self.algorithm.next_move(self.observation())
-        if move.forward_mm > 0.0 and \
+        if move.mode == "end" or move.forward_mm > 0.0 and \
                 self.p[0, 3] + move.forward_mm > self.config.path.margin_mm + self.travel_mm + 1e-9:
             self.phase = "done"
             return None

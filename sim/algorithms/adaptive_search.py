@@ -1,0 +1,432 @@
+"""adaptive_search: sensor 1's switching height bracketed at stations spaced by the contour, kept clear by what the switches showed.
+
+The same two switches and the same tool as Table 1, used to their physical limit (GUIDE §9):
+- at each station the TCP searches vertically for sensor 1's switching height, always from above (so a
+  hysteretic switch is always read on its off-to-on edge), galloping down and bisecting to
+  search_tol_mm, and records the knot at the highest height read on;
+- nothing is known but what the switches showed at rest (a `Terrain` of bounds): the tool never
+  commands a pose whose face discs (both sensors) would come nearer than clearance + margin to what
+  the surface may be there, so it never relies on the engine's clearance check;
+- sensor 2 leads (a guard over the ground ahead) or is turned behind with J4 (over ground already
+  measured) when leading would drive it into a rising wall; when the guard sees a wall it cannot
+  clear, the tool climbs in place until it can;
+- stations are spaced by the contour: a station whose height the last knots did not predict within
+  chord_tol_mm is halved until they do (or the stations are search_tol_mm apart), which also finds
+  edges, cliffs and the first and last measurable stations; on flat ground the spacing doubles;
+- a station the tool cannot reach with the clearance kept (one face radius past a deep cliff, the
+  first millimetre of the paper's semicircle) is recorded as an unmeasured knot with its bound.
+Knots are recorded in order along the line; a station measured out of order is revisited to record it.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Generator
+
+from sim.algorithms.base import Move, Observation, Setup
+from sim.algorithms.terrain import Terrain
+
+import os
+DEBUG = bool(os.environ.get("ADAPTIVE_DEBUG"))
+MARGIN_MM = 0.15  # kept on top of the clearance over the highest the surface may be
+MIN_HOP_MM = 0.3  # the shortest forward hop on the way to a station
+LEAD, ASIDE = 0, 90  # sensor 2's bearings about sensor 1 [deg]: guarding the ground ahead, or beside the line
+MAX_SPACING_MM = 5.0
+FIRST_SPACING_MM = 2.0
+MAX_DOWN_STEP_MM = 12.0
+GUARD_TOL_MM = 0.5  # sensor 2's switching height ahead is bracketed this finely when it bounds the descent
+SPACING_SAFETY = 0.7
+# Intervals are split a little off their middle: parts drawn with round dimensions put faces at round
+# coordinates, and a station exactly on a vertical face reads either side of it.
+SPLIT_FRACTION = 0.5 - 0.0123  # of chord_tol, for the curvature rule
+
+
+class AdaptiveSearch:
+    """See the module docstring. Built from a Setup; fed Observations; answers Moves."""
+
+    summary = ("beyond Table 1: brackets sensor 1's height at stations spaced to chord_tol, turns sensor 2 "
+               "with J4 to lead or trail, climbs walls in place, drops down cliffs, marks unmeasurable knots")
+    drives_approach = True  # it searches down from the approach height itself
+
+    def __init__(self, setup: Setup):
+        self.k = setup
+        self.tol = setup.search_tol_mm
+        sigma3 = 3.0 * setup.repeat_sigma_frac
+        self._r1, self._r2 = setup.sr_mm, setup.sr_mm - setup.sdd_mm
+        self._near = 1.0 - sigma3  # an off read: farther than this fraction of the switching distance
+        noise = sigma3 * setup.sr_mm
+        self.terrain = Terrain(allowance_mm=self.tol + noise + 0.05)
+        # The on-to-off edge lies up to hysteresis (+ noise) above the off-to-on one: above it the
+        # switch is surely off again, ready for the next read from above.
+        self._reset_mm = setup.sr_mm * setup.hysteresis_frac * (1.0 + sigma3) + noise + 2 * self.tol
+        self.obs: Observation | None = None
+        self._prev_s1 = False
+        self._s2_reads: dict[tuple[float, int], list[tuple[float, bool]]] = {}
+        self._results: dict[float, float | None] = {}  # station -> TCP z of its knot (None: unmeasured)
+        self._recorded: list[tuple[float, float | None]] = []
+        self._spacing = FIRST_SPACING_MM
+        self._lift = 1.0  # how far above the predicted height a station's search starts
+        self._program = self._run()
+        next(self._program)
+
+    # --- the protocol ------------------------------------------------------------------------
+
+    def next_move(self, obs: Observation) -> Move:
+        self._learn(obs)
+        return self._program.send(obs)
+
+    def _learn(self, obs: Observation) -> None:
+        """Bounds from the switches read at rest at the pose it commanded."""
+        prev = self.obs
+        self.obs = obs
+        s, z = obs.along_mm, obs.z_mm
+        if not obs.s1:
+            self.terrain.add_upper(s, z - self._r1 * self._near)
+        b = self._bearing(obs)
+        x2 = s + self.k.dx_mm * math.cos(math.radians(b))
+        if not obs.s2:
+            self.terrain.add_upper(x2, z - self._r2 * self._near)
+        self._s2_reads.setdefault((round(s, 4), b), []).append((z, obs.s2))
+        self._prev_s1 = bool(prev.s1) if prev is not None else False
+
+    @staticmethod
+    def _bearing(obs: Observation) -> int:
+        return ASIDE if abs(obs.bearing_deg) > 45.0 else LEAD
+
+    # --- moves -------------------------------------------------------------------------------
+
+    def _move(self, forward: float = 0.0, up: float = 0.0, turn: float = 0.0, mode: str = "probe",
+              record: bool = False) -> Generator[Move, Observation, Observation]:
+        obs = yield Move(mode, forward, up, record=record, turn_deg=turn)
+        return obs
+
+    def _floor(self, s: float, bearing: int) -> float:
+        """Lowest TCP height at station s with sensor 2 at this bearing that keeps both discs clear."""
+        r = self.k.face_radius_mm
+        x2 = s + self.k.dx_mm * math.cos(math.radians(bearing))
+        t = self.terrain
+        worst = max(t.max_upper(s - r, s + r), t.max_upper(x2 - r, x2 + r))
+        floor = worst + self.k.min_clearance_mm + MARGIN_MM
+        # Sensor 2 read on here: its beam is nearer the surface than its switching distance, and below
+        # that it would trust ground beyond it that it cannot see. Never lower than where it was on.
+        on = [z for z, state in self._s2_reads.get((round(s, 4), bearing), []) if state]
+        return max(floor, min(on)) if on else floor
+
+    def _guard_wall(self) -> bool:
+        """Sensor 2 reads on here and has not been read off at this station: a wall (ahead, or beside
+        the line) of unknown height."""
+        obs = self.obs
+        if not obs.s2:
+            return False
+        reads = self._s2_reads.get((round(obs.along_mm, 4), self._bearing(obs)), [])
+        return not any(not on for _, on in reads)
+
+    def _refine_guard(self) -> Generator[Move, Observation, None]:
+        """Sensor 2, leading, switched on at this station: bisect its switching height to GUARD_TOL_MM so
+        the ground ahead is bounded tightly (a loose bound would keep sensor 1 needlessly high)."""
+        key = (round(self.obs.along_mm, 4), 0)
+        for _ in range(8):
+            reads = self._s2_reads.get(key, [])
+            on = [z for z, state in reads if state]
+            if not on:
+                return
+            top = max(on)
+            off = [z for z, state in reads if not state and z > top]
+            if not off or min(off) - top <= GUARD_TOL_MM:
+                return
+            yield from self._move(up=0.5 * (top + min(off)) - self.obs.z_mm)
+
+    def _sweep_floor(self, s0: float, s1: float, bearing: int) -> float:
+        r = self.k.face_radius_mm
+        off = self.k.dx_mm * math.cos(math.radians(bearing))
+        a, b = min(s0, s1), max(s0, s1)
+        t = self.terrain
+        worst = max(t.max_upper(a - r, b + r), t.max_upper(a + off - r, b + off + r))
+        return worst + self.k.min_clearance_mm + MARGIN_MM
+
+    def _climb_to(self, z: float) -> Generator[Move, Observation, None]:
+        if z > self.obs.z_mm + 1e-9:
+            yield from self._move(up=z - self.obs.z_mm)
+
+    def _climb_over_wall(self) -> Generator[Move, Observation, None]:
+        """The guard sees a wall it cannot clear by stepping: climb in place until sensor 2 reads off."""
+        step = 1.0
+        climbed = 0.0
+        while self._guard_wall() and climbed < 60.0:
+            yield from self._move(up=step)
+            climbed += step
+            step = min(2.0 * step, 8.0)
+
+    def _goto(self, s: float, z: float) -> Generator[Move, Observation, None]:
+        """Move sensor 1 to station s at height z (raised to what the discs need there), in hops short
+        enough that the discs stay clear of what the surface may be on the way (read at rest after each)."""
+        for _ in range(200):
+            obs = self.obs
+            b = self._bearing(obs)
+            if self._guard_wall() and s > obs.along_mm:
+                yield from self._climb_over_wall()  # never step towards a wall the guard sees
+                continue
+            remaining = s - obs.along_mm
+            target = max(z, self._floor(s, b))
+            if abs(remaining) < 1e-9:
+                if abs(target - obs.z_mm) > 1e-9:
+                    yield from self._move(up=target - obs.z_mm)
+                return
+            if self._sweep_floor(obs.along_mm, s, b) <= min(obs.z_mm, target):
+                yield from self._move(forward=remaining, up=target - obs.z_mm)
+                return
+            # The longest hop at this height that the discs allow; climb a little where none is.
+            hop = 0.0
+            for frac in (1.0, 0.75, 0.5, 0.35, 0.25, 0.15, 0.1):
+                cand = remaining * frac
+                if (abs(cand) >= MIN_HOP_MM or frac == 1.0) and \
+                        self._sweep_floor(obs.along_mm, obs.along_mm + cand, b) <= obs.z_mm:
+                    hop = cand
+                    break
+            if hop == 0.0:  # no hop fits at this height: rise as far as the shortest hop needs
+                short = remaining if abs(remaining) < MIN_HOP_MM else math.copysign(MIN_HOP_MM, remaining)
+                need = self._sweep_floor(obs.along_mm, obs.along_mm + short, b)
+                yield from self._move(up=max(need - obs.z_mm, 0.05))
+            else:
+                yield from self._move(forward=hop)
+        yield from self._climb_to(self._sweep_floor(self.obs.along_mm, s, self._bearing(self.obs)))
+        yield from self._move(forward=s - self.obs.along_mm)
+
+    def _turn_to(self, bearing: int) -> Generator[Move, Observation, None]:
+        """Turn sensor 2 about sensor 1 (J4) to lead or to stand aside, above the floor of its arc."""
+        obs = self.obs
+        current = self._bearing(obs)
+        if current == bearing:
+            return
+        s = obs.along_mm
+        dx, r = self.k.dx_mm, self.k.face_radius_mm
+        here = s + dx * math.cos(math.radians(current))
+        there = s + dx * math.cos(math.radians(bearing))
+        lo, hi = min(here, there), max(here, there)
+        # Along the line the arc sweeps sensor 2's disc over [lo - r, hi + r]; where it stands now is clear.
+        t = self.terrain
+        worst = max(t.max_upper(s - r, s + r), t.max_upper(lo - r, hi + r if hi != here else hi))
+        yield from self._climb_to(worst + self.k.min_clearance_mm + MARGIN_MM)
+        yield from self._move(turn=float(bearing - current))
+
+    # --- one station ---------------------------------------------------------------------------
+
+    def _measure(self, start_z: float | None = None) -> Generator[Move, Observation, float | None]:
+        """Bracket sensor 1's switching height here from above (the first probe at start_z if the discs
+        allow); the knot's z, or None if out of reach."""
+        s = self.obs.along_mm
+        hysteretic = self.k.hysteresis_frac > 0.0
+        lo = hi = None  # highest z read on (from above), lowest z read off
+        step = 2.0 * self._lift  # the first probe is lift above the prediction, the second as far below
+        for _ in range(80):
+            if self._guard_wall():
+                yield from self._climb_over_wall()
+            if self._bearing(self.obs) == LEAD and self.obs.s2:
+                yield from self._refine_guard()
+            floor = self._floor(s, self._bearing(self.obs))
+            z = self.obs.z_mm
+            if z < floor - 1e-9:
+                yield from self._climb_to(floor)
+                lo = None
+                continue
+            if self.obs.s1:
+                from_above = not hysteretic or not self._prev_s1
+                if from_above:
+                    lo = z
+                    if hi is not None and hi <= lo:
+                        hi = None  # noise: the off read above is no longer an upper end
+                if hi is None:  # on where it arrived: the surface is higher than expected: climb
+                    yield from self._move(up=step)
+                    step = min(2.0 * step, 4.0)
+                    continue
+                if lo is None:  # on, but carried over from an earlier on: go above the band, come down
+                    yield from self._move(up=max(hi, z + self._reset_mm) - z)
+                    step = 4 * self.tol
+                    continue
+            else:
+                hi = z
+                if lo is not None and lo >= hi:
+                    lo = None
+                if lo is None:  # gallop down (never below the floor)
+                    target = max(z - step, floor)
+                    if start_z is not None and hi is not None and z > start_z + self.tol:
+                        target = max(start_z, floor)  # held up by the way here: straight to the start
+                        start_z = None
+                    if target >= z - 1e-6:
+                        if DEBUG:
+                            t = self.terrain
+                            r = self.k.face_radius_mm
+                            print("blocked", s, z, floor, [(round(x, 2), round(t.upper(x), 2)) for x in
+                                                           (s - r, s - r / 2, s, s + r / 2, s + r)],
+                                  [(k, round(t._u[k], 2)) for k in t._xs if abs(k - s) < 7])
+                        return None  # the discs need this height: S1 cannot reach the surface here
+                    yield from self._move(up=target - z)
+                    step = min(2.0 * step, MAX_DOWN_STEP_MM)
+                    continue
+            if hi - lo <= self.tol + 1e-9:
+                break
+            mid = 0.5 * (lo + hi)
+            if self.obs.s1 and hysteretic:
+                # Back above the hysteresis band so the next read comes from above again.
+                yield from self._move(up=max(hi, z + self._reset_mm) - z)
+                if self.obs.s1:
+                    continue
+            yield from self._move(up=mid - self.obs.z_mm)
+        if lo is None:
+            return None
+        if abs(self.obs.z_mm - lo) > 1e-9:
+            yield from self._move(up=lo - self.obs.z_mm)
+        return lo
+
+    def _predict(self, s: float) -> float | None:
+        """The surface height at s from the measured stations nearest before it (quadratic through three
+        when they are spread, else the line through two); from those after it when none are before."""
+        pts = self.terrain.measured_points()
+        before = [p for p in pts if p[0] < s - 1e-3]  # keys are rounded to 1e-4
+        side = before if before else [p for p in pts if p[0] > s + 1e-3][:3][::-1]
+        if not side:
+            return None
+        if len(side) == 1:
+            return side[-1][1]
+        (s1, h1), (s2, h2) = side[-2], side[-1]
+        if abs(s2 - s1) < 1e-6:
+            return h2
+        line = h2 + (h2 - h1) / (s2 - s1) * (s - s2)
+        if len(side) >= 3:
+            s0, h0 = side[-3]
+            if abs(s1 - s0) >= 0.5 and abs(s2 - s1) >= 0.5 and abs(s - s2) <= 2.0 * abs(s2 - s0):
+                d2 = 2.0 * ((h2 - h1) / (s2 - s1) - (h1 - h0) / (s1 - s0)) / (s2 - s0)
+                return line + 0.5 * d2 * (s - s2) * (s - s1)
+        return line
+
+    def _station(self, s: float, retry: bool = False) -> Generator[Move, Observation, float | None]:
+        """Go to station s, choose sensor 2's side and search; the knot's z (None: unmeasured).
+
+        A station already searched is not searched again, unless it was out of reach and `retry`
+        (what is known around it has grown since)."""
+        key = round(s, 4)
+        if key in self._results and not (retry and self._results[key] is None):
+            return self._results[key]
+        pred = self._predict(s)
+        z_start = self.obs.z_mm if pred is None else pred + self._r1 + self._lift
+        yield from self._goto(s, z_start)
+        lo = yield from self._measure(None if pred is None else z_start)
+        if lo is not None:
+            self.terrain.add_measured(s, lo - self._r1)
+            if pred is not None:
+                err = abs(lo - self._r1 - pred)
+                self._lift = min(4.0, max(0.45 * self.tol, 1.5 * err))
+        self._results[key] = lo
+        return lo
+
+    # --- the line ------------------------------------------------------------------------------
+
+    def _record(self, s: float) -> Generator[Move, Observation, None]:
+        """Record station s's knot in order (revisiting it if the tool is elsewhere)."""
+        z = self._results[round(s, 4)]
+        obs = self.obs
+        mode = "flat"
+        prev = next((q for q in reversed(self._recorded) if q[1] is not None), None)
+        if z is not None and prev is not None:
+            dz = z - prev[1]
+            mode = "ascend" if dz > 0.25 * max(s - prev[0], 1e-9) else "descend" if dz < -0.25 * max(
+                s - prev[0], 1e-9) else "flat"
+        if abs(obs.along_mm - s) > 1e-9 or (z is not None and abs(obs.z_mm - z) > 1e-9):
+            target = z if z is not None else max(obs.z_mm, self._floor(s, self._bearing(obs)))
+            yield from self._goto(s, target)
+            if z is not None and abs(self.obs.z_mm - z) > 1e-9:
+                yield from self._move(up=z - self.obs.z_mm)
+        yield from self._move(mode=mode if z is not None else "unmeasured", record=True)
+        self._recorded.append((s, z))
+        yield from self._settle_bearing()
+
+    def _settle_bearing(self) -> Generator[Move, Observation, None]:
+        """Sensor 2 leads only over the first station, guarding the descent from the approach height
+        (each read bounds the ground 10 mm ahead); when it reads on there the ground rises ahead:
+        bracket that wall's height (climbing in place until it reads off). Then it stands aside, where
+        no rise along the line can reach it, guarding the sides, and sensor 1 leads at its own SR."""
+        if self._bearing(self.obs) == LEAD:
+            if self.obs.s2:
+                if self._guard_wall():
+                    yield from self._climb_over_wall()
+                yield from self._refine_guard()
+            yield from self._turn_to(ASIDE)
+
+    def _needs_split(self, a: float, b: float) -> bool:
+        if b - a <= max(self.tol, 0.05) * 2.0:
+            return False
+        za, zb = self._results[round(a, 4)], self._results[round(b, 4)]
+        if (za is None) != (zb is None):
+            return True  # where the surface comes into reach or leaves it
+        if za is None:
+            return False
+        pred = self._predict(b)
+        if pred is None:
+            return False
+        hb = zb - self._r1
+        pts = [(q, z) for q, z in self._recorded if z is not None]
+        slope = 0.0
+        if len(pts) >= 1:
+            slope = (hb - (pts[-1][1] - self._r1)) / max(b - pts[-1][0], 1e-9)
+        return abs(hb - pred) / math.sqrt(1.0 + slope * slope) > self.k.chord_tol_mm
+
+    def _interval(self, a: float, b: float, depth: int = 0) -> Generator[Move, Observation, None]:
+        yield from self._station(b, retry=depth > 0)
+        if depth < 12 and self._needs_split(a, b):
+            m = a + SPLIT_FRACTION * (b - a)
+            if self._results[round(a, 4)] is None and self._results[round(b, 4)] is not None:
+                # Coming into reach (a wall's foot, the far side of a cliff): whether m is in reach depends
+                # on the ground one face radius ahead of it; measure that first, to record later.
+                x, reach = b, min(m + self.k.face_radius_mm + 1.0, self.k.end_mm)
+                while x < reach:
+                    known = [q for q, _ in self.terrain.measured_points() if x < q <= x + FIRST_SPACING_MM]
+                    x = max(known) if known else min(x + FIRST_SPACING_MM, self.k.end_mm)
+                    if not known:
+                        yield from self._station(x)
+            yield from self._interval(a, m, depth + 1)
+            yield from self._interval(m, b, depth + 1)
+        else:
+            yield from self._record(b)
+
+    def _next_spacing(self) -> float:
+        """Spacing from the curvature of the last knots: the chord's sagitta within chord_tol."""
+        pts = [(q, z - self._r1) for q, z in self._recorded if z is not None][-3:]
+        if len(pts) < 3:
+            return FIRST_SPACING_MM
+        (s0, h0), (s1, h1), (s2, h2) = pts
+        if s1 - s0 < 1e-6 or s2 - s1 < 1e-6:
+            return FIRST_SPACING_MM
+        d1 = (h2 - h1) / (s2 - s1)
+        d2 = 2.0 * (d1 - (h1 - h0) / (s1 - s0)) / (s2 - s0)
+        kappa = abs(d2) / (1.0 + d1 * d1) ** 1.5
+        chord = math.sqrt(8.0 * SPACING_SAFETY * self.k.chord_tol_mm / max(kappa, 1e-9))
+        spacing = chord / math.sqrt(1.0 + d1 * d1)
+        last = s2 - s1
+        return max(0.2, min(MAX_SPACING_MM, spacing, 2.0 * max(last, 0.5)))
+
+    def _run(self) -> Generator[Move, Observation, None]:
+        yield  # primed: the first observation is the approach pose at the first station
+        start, end = self.k.start_mm, self.k.end_mm
+        # The first station's search descends from the approach height with sensor 2 leading, as a guard
+        # over the unknown ground ahead (it bounds it 12.8 mm below its face at every read).
+        yield from self._station(start)
+        yield from self._record(start)
+        while True:
+            a = self._recorded[-1][0]
+            if a >= end - 1e-9:
+                break
+            b = min(a + self._next_spacing(), end)
+            if end - b < 0.2:
+                b = end
+            # A station already measured ahead (to know the ground there) is taken rather than a new one.
+            ahead = [q for q, z in self._results.items() if a + 0.2 < q <= b and z is not None]
+            if ahead:
+                b = max(ahead)
+            if self._results[round(a, 4)] is None:
+                # Out of reach behind: look further ahead before recording anything, so the stations in
+                # between are tried again knowing the ground on both sides.
+                while b < end and (yield from self._station(b)) is None:
+                    b = min(b + FIRST_SPACING_MM, end)
+            yield from self._interval(a, b)
+        while True:
+            yield Move("end", 0.0, 0.0, record=False)
