@@ -33,9 +33,12 @@ MIN_HOP_MM = 0.3  # the shortest forward hop on the way to a station
 LEAD, ASIDE = 0, 90  # sensor 2's bearings about sensor 1 [deg]: guarding the ground ahead, or beside the line
 MAX_SPACING_MM = 5.0
 FIRST_SPACING_MM = 2.0
-MAX_DOWN_STEP_MM = 12.0
+MAX_DOWN_STEP_MM = 12.0  # with sensor 2 leading, guarding the ground ahead
+ASIDE_DOWN_STEP_MM = 1.75  # with sensor 1 leading: walls up to 12 mm beside its beam are met, never hit
 GUARD_TOL_MM = 0.5  # sensor 2's switching height ahead is bracketed this finely when it bounds the descent
 SPACING_SAFETY = 0.7
+CLIFF_MARGIN_MM = 0.35  # past a cliff's face radius, so its disc clears the edge
+WALL_SLOPE, WALL_GAP_MM = 2.0, 0.25  # steeper than this between two knots: stations this close
 # Intervals are split a little off their middle: parts drawn with round dimensions put faces at round
 # coordinates, and a station exactly on a vertical face reads either side of it.
 SPLIT_FRACTION = 0.5 - 0.0123  # of chord_tol, for the curvature rule
@@ -66,6 +69,8 @@ class AdaptiveSearch:
         self._recorded: list[tuple[float, float | None]] = []
         self._spacing = FIRST_SPACING_MM
         self._lift = 1.0  # how far above the predicted height a station's search starts
+        self._bracket_mid = 0.0
+        self._skip_to = -math.inf  # past a cliff: the next station is at least this far along
         self._program = self._run()
         next(self._program)
 
@@ -144,6 +149,14 @@ class AdaptiveSearch:
         worst = max(t.max_upper(a - r, b + r), t.max_upper(a + off - r, b + off + r))
         return worst + self.k.min_clearance_mm + MARGIN_MM
 
+    def _path_clear(self, s0: float, z0: float, s1: float, z1: float, bearing: int) -> bool:
+        """Both discs stay clear along a straight move from (s0, z0) to (s1, z1): checked at its
+        quarters, where the floor (piecewise linear in s) is compared with the height reached there."""
+        for f in (0.25, 0.5, 0.75, 1.0):
+            if self._floor(s0 + f * (s1 - s0), bearing) > z0 + f * (z1 - z0) + 1e-9:
+                return False
+        return True
+
     def _climb_to(self, z: float) -> Generator[Move, Observation, None]:
         if z > self.obs.z_mm + 1e-9:
             yield from self._move(up=z - self.obs.z_mm)
@@ -172,7 +185,7 @@ class AdaptiveSearch:
                 if abs(target - obs.z_mm) > 1e-9:
                     yield from self._move(up=target - obs.z_mm)
                 return
-            if self._sweep_floor(obs.along_mm, s, b) <= min(obs.z_mm, target):
+            if self._path_clear(obs.along_mm, obs.z_mm, s, target, b):
                 yield from self._move(forward=remaining, up=target - obs.z_mm)
                 return
             # The longest hop at this height that the discs allow; climb a little where none is.
@@ -261,7 +274,10 @@ class AdaptiveSearch:
                                   [(k, round(t._u[k], 2)) for k in t._xs if abs(k - s) < 7])
                         return None  # the discs need this height: S1 cannot reach the surface here
                     yield from self._move(up=target - z)
-                    step = min(2.0 * step, MAX_DOWN_STEP_MM)
+                    # Sensor 1 leading (sensor 2 aside) overshoots its switching height by at most one
+                    # step: a wall beside the beam up to SR - clearance - step stays clear of its disc.
+                    cap = MAX_DOWN_STEP_MM if self._bearing(self.obs) == LEAD else ASIDE_DOWN_STEP_MM
+                    step = min(2.0 * step, cap)
                     continue
             if hi - lo <= self.tol + 1e-9:
                 break
@@ -274,6 +290,7 @@ class AdaptiveSearch:
             yield from self._move(up=mid - self.obs.z_mm)
         if lo is None:
             return None
+        self._bracket_mid = 0.5 * (lo + hi) if hi is not None else lo
         if abs(self.obs.z_mm - lo) > 1e-9:
             yield from self._move(up=lo - self.obs.z_mm)
         return lo
@@ -312,10 +329,12 @@ class AdaptiveSearch:
         yield from self._goto(s, z_start)
         lo = yield from self._measure(None if pred is None else z_start)
         if lo is not None:
-            self.terrain.add_measured(s, lo - self._r1)
+            # The bracket's middle (not its on end, where the knot is) is the unbiased height: predictions
+            # from it miss by less.
+            self.terrain.add_measured(s, self._bracket_mid - self._r1)
             if pred is not None:
                 err = abs(lo - self._r1 - pred)
-                self._lift = min(4.0, max(0.45 * self.tol, 1.5 * err))
+                self._lift = min(4.0, max(0.5 * self.tol, err))
         self._results[key] = lo
         return lo
 
@@ -364,11 +383,14 @@ class AdaptiveSearch:
         if pred is None:
             return False
         hb = zb - self._r1
+        if abs(zb - za) > WALL_SLOPE * (b - a) and b - a > WALL_GAP_MM and abs(hb - pred) > self.k.chord_tol_mm:
+            return True  # a wall that bends: its top or foot is a corner the polyline must not cut
         pts = [(q, z) for q, z in self._recorded if z is not None]
         slope = 0.0
         if len(pts) >= 1:
             slope = (hb - (pts[-1][1] - self._r1)) / max(b - pts[-1][0], 1e-9)
-        return abs(hb - pred) / math.sqrt(1.0 + slope * slope) > self.k.chord_tol_mm
+        # The knots' own heights are within search_tol of the surface: a miss that small is no bend.
+        return abs(hb - pred) / math.sqrt(1.0 + slope * slope) > self.k.chord_tol_mm + 1.5 * self.tol
 
     def _interval(self, a: float, b: float, depth: int = 0) -> Generator[Move, Observation, None]:
         yield from self._station(b, retry=depth > 0)
@@ -386,6 +408,12 @@ class AdaptiveSearch:
             yield from self._interval(a, m, depth + 1)
             yield from self._interval(m, b, depth + 1)
         else:
+            if depth > 0 and self._results[round(a, 4)] is not None and self._results[round(b, 4)] is None:
+                # The surface dropped out of reach between a and b, found to within the split limit: a
+                # cliff deeper than the discs allow. The face radius past it is out of reach by physics
+                # (recorded unmeasured); beyond, the low side is searched from the far side of that.
+                self.terrain.mark_cliff(b, self.k.face_radius_mm + CLIFF_MARGIN_MM)
+                self._skip_to = b + self.k.face_radius_mm + CLIFF_MARGIN_MM
             yield from self._record(b)
 
     def _next_spacing(self) -> float:
@@ -415,7 +443,7 @@ class AdaptiveSearch:
             a = self._recorded[-1][0]
             if a >= end - 1e-9:
                 break
-            b = min(a + self._next_spacing(), end)
+            b = min(max(a + self._next_spacing(), self._skip_to), end)
             if end - b < 0.2:
                 b = end
             # A station already measured ahead (to know the ground there) is taken rather than a new one.

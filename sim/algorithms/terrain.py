@@ -16,6 +16,8 @@ import math
 
 INTERP_GAP_MM = 2.5  # up to this spacing the surface between two points is taken as the line between them
 WINDOW_MM = 6.0
+FACE_SLOPE = 3.0  # steeper than this between two knots (72 deg) is a face, not a curve
+MAX_SAG_MM = 0.5
 # Beyond the last point seen the surface may rise at up to 60 deg. A sensor at its switching distance
 # above its beam's point then still clears its whole disc; a tool that steps towards unseen ground
 # keeps to steps this allows (about 2 mm for sensor 1 at SR), so a 60 deg wall is met, never hit.
@@ -30,6 +32,8 @@ class Terrain:
         self._xs: list[float] = []  # sorted keys
         self._u: dict[float, float] = {}  # key -> the lowest upper bound seen there
         self._measured: dict[float, float] = {}  # key -> a bracketed height (sensor 1's knots)
+        self._cliffs: list[float] = []  # sorted: where the surface was found to drop out of reach
+        self._shadows: list[tuple[float, float]] = []  # (cliff, the reach past it whose reads are ignored)
 
     @staticmethod
     def _key(x: float) -> float:
@@ -37,6 +41,8 @@ class Terrain:
 
     def add_upper(self, x: float, u: float) -> None:
         k = self._key(x)
+        if any(c < k <= c + w for c, w in self._shadows):
+            return  # read with a disc over a cliff's high side: too high to be useful
         if k not in self._u:
             bisect.insort(self._xs, k)
             self._u[k] = u
@@ -45,6 +51,18 @@ class Terrain:
 
     def add_measured(self, x: float, h: float) -> None:
         self._measured[self._key(x)] = h
+
+    def mark_cliff(self, x: float, shadow_mm: float) -> None:
+        """The surface drops deeper than the discs let sensor 1 follow just before x. Beyond x it is
+        taken to be no higher than what is seen farther on (the low side is trusted, like unseen ground
+        ahead), so one face radius past the edge sensor 1 may come down and measure. The bounds read
+        within shadow_mm past x were read with a disc still over the high side: too high to be useful."""
+        c = self._key(x)
+        bisect.insort(self._cliffs, c)
+        self._shadows.append((c, shadow_mm))
+        for k in [k for k in self._xs if c < k <= c + shadow_mm]:
+            self._xs.remove(k)
+            del self._u[k]
 
     def measured_points(self) -> list[tuple[float, float]]:
         return sorted(self._measured.items())
@@ -58,9 +76,11 @@ class Terrain:
         worst = 0.0
         for (s0, h0), (s1, h1), (s2, h2) in zip(pts, pts[1:], pts[2:]):
             if s1 - s0 > 1e-3 and s2 - s1 > 1e-3:
-                d2 = 2.0 * ((h2 - h1) / (s2 - s1) - (h1 - h0) / (s1 - s0)) / (s2 - s0)
-                worst = max(worst, abs(d2))
-        return min(worst * gap * gap / 8.0, 2.0)
+                k0, k1 = (h1 - h0) / (s1 - s0), (h2 - h1) / (s2 - s1)
+                if max(abs(k0), abs(k1)) > FACE_SLOPE:
+                    continue  # across a face (a step, a cliff) curvature means nothing
+                worst = max(worst, abs(2.0 * (k1 - k0) / (s2 - s0)))
+        return min(worst * gap * gap / 8.0, MAX_SAG_MM)
 
     @staticmethod
     def _trust_rise(edge: float, x: float) -> float:
@@ -70,6 +90,10 @@ class Terrain:
     def upper(self, x: float) -> float:
         """The highest the surface may be at x by what has been seen (-inf where nothing has been)."""
         xs = self._xs
+        j = bisect.bisect_right(self._cliffs, x)
+        if j > 0:  # past a cliff: only what lies past it counts
+            c = self._cliffs[j - 1]
+            xs = xs[bisect.bisect_right(xs, c):]
         if not xs:
             return -math.inf
         i = bisect.bisect_left(xs, x)
@@ -77,9 +101,10 @@ class Terrain:
         left = xs[i - 1] if i > 0 else None
         if right is not None and abs(right - x) < 1e-9:
             return self._u[right] + self.allowance_mm
-        if left is None or right is None:  # frontier: the nearest point, and a bend up beyond it
-            edge = right if left is None else left
-            return self._u[edge] + self._trust_rise(edge, x) + self.allowance_mm
+        if right is None:  # ahead of everything seen: up to a 60 deg rise from the last point
+            return self._u[left] + self._trust_rise(left, x) + self.allowance_mm
+        if left is None:  # behind the line's first station: no higher than the first point (the line is
+            return self._u[right] + self.allowance_mm  # started at or off the part's edge, from above)
         best = self._between_measured(x)
         gap = right - left
         ul, ur = self._u[left], self._u[right]

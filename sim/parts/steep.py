@@ -30,7 +30,9 @@ def _groove(radius_mm: float = 15.0, depth_mm: float = 15.0, block_mm: float = 4
         cut = np.sqrt(np.clip(radius_mm ** 2 - x ** 2, 0.0, None)) - (radius_mm - depth_mm)
         return np.where(inside, block_mm - np.clip(cut, 0.0, None), block_mm)
 
-    a = np.linspace(-half, half, 361)
+    # Even in angle (fine in height near the rims, where the wall is vertical) and in u (fine along).
+    a = np.union1d(-radius_mm * np.cos(np.linspace(0.0, math.pi, 721)), np.linspace(-half, half, 601))
+    a = a[np.abs(a) <= half]
     u = np.concatenate([[0.0], c + a, [LENGTH_MM]])
     return Profile(f"Groove R{radius_mm:g} x {depth_mm:g} deep in a {block_mm:g} mm block", LENGTH_MM, WIDTH_MM,
                    height, u, height(u))
