@@ -58,7 +58,9 @@ class AdaptiveSearch:
         self._r1, self._r2 = setup.sr_mm, setup.sr_mm - setup.sdd_mm
         self._near = 1.0 - sigma3  # an off read: farther than this fraction of the switching distance
         noise = sigma3 * setup.sr_mm
-        self.terrain = Terrain(allowance_mm=self.tol + noise + 0.05)
+        self._read_sigma = setup.repeat_sigma_frac * setup.sr_mm  # one read's scatter of S1's height [mm]
+        # Off reads already bound the surface at the switching distance less 3 sigma of the noise.
+        self.terrain = Terrain(allowance_mm=self.tol + 0.05)
         # The on-to-off edge lies up to hysteresis (+ noise) above the off-to-on one: above it the
         # switch is surely off again, ready for the next read from above.
         self._reset_mm = setup.sr_mm * setup.hysteresis_frac * (1.0 + sigma3) + noise + 2 * self.tol
@@ -230,7 +232,9 @@ class AdaptiveSearch:
         s = self.obs.along_mm
         hysteretic = self.k.hysteresis_frac > 0.0
         lo = hi = None  # highest z read on (from above), lowest z read off
-        step = 2.0 * self._lift  # the first probe is lift above the prediction, the second as far below
+        # The first probe is lift above the prediction, the second as far below (no farther than a step
+        # sensor 1 may take towards unseen ground).
+        step = min(2.0 * self._lift, MAX_DOWN_STEP_MM if self._bearing(self.obs) == LEAD else ASIDE_DOWN_STEP_MM)
         for _ in range(80):
             if self._guard_wall():
                 yield from self._climb_over_wall()
@@ -334,7 +338,7 @@ class AdaptiveSearch:
             self.terrain.add_measured(s, self._bracket_mid - self._r1)
             if pred is not None:
                 err = abs(lo - self._r1 - pred)
-                self._lift = min(4.0, max(0.5 * self.tol, err))
+                self._lift = min(4.0, max(0.5 * self.tol, err, 2 * self._read_sigma))
         self._results[key] = lo
         return lo
 
@@ -383,14 +387,25 @@ class AdaptiveSearch:
         if pred is None:
             return False
         hb = zb - self._r1
-        if abs(zb - za) > WALL_SLOPE * (b - a) and b - a > WALL_GAP_MM and abs(hb - pred) > self.k.chord_tol_mm:
+        if abs(zb - za) > WALL_SLOPE * (b - a) and b - a > WALL_GAP_MM and \
+                abs(hb - pred) > self.k.chord_tol_mm + 3 * self._read_sigma:
             return True  # a wall that bends: its top or foot is a corner the polyline must not cut
         pts = [(q, z) for q, z in self._recorded if z is not None]
         slope = 0.0
         if len(pts) >= 1:
             slope = (hb - (pts[-1][1] - self._r1)) / max(b - pts[-1][0], 1e-9)
         # The knots' own heights are within search_tol of the surface: a miss that small is no bend.
-        return abs(hb - pred) / math.sqrt(1.0 + slope * slope) > self.k.chord_tol_mm + 1.5 * self.tol
+        return abs(hb - pred) / math.sqrt(1.0 + slope * slope) > self.k.chord_tol_mm + 1.5 * self.tol + 3 * self._read_sigma
+
+    def _is_cliff(self, a: float, b: float) -> bool:
+        """a measured, b out of reach, and what b's search read puts its surface deeper below a's than
+        sensor 1 can follow with its disc over a's side."""
+        za, zb = self._results[round(a, 4)], self._results[round(b, 4)]
+        if za is None or zb is not None:
+            return False
+        u = self.terrain.upper_at(b)
+        reach = self._r1 - self.k.min_clearance_mm - MARGIN_MM - 1.0
+        return u is not None and u <= za - self._r1 - reach
 
     def _interval(self, a: float, b: float, depth: int = 0) -> Generator[Move, Observation, None]:
         yield from self._station(b, retry=depth > 0)
@@ -408,7 +423,7 @@ class AdaptiveSearch:
             yield from self._interval(a, m, depth + 1)
             yield from self._interval(m, b, depth + 1)
         else:
-            if depth > 0 and self._results[round(a, 4)] is not None and self._results[round(b, 4)] is None:
+            if depth > 0 and self._is_cliff(a, b):
                 # The surface dropped out of reach between a and b, found to within the split limit: a
                 # cliff deeper than the discs allow. The face radius past it is out of reach by physics
                 # (recorded unmeasured); beyond, the low side is searched from the far side of that.
