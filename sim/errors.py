@@ -22,17 +22,36 @@ class UnreachableError(ContourTeachError, ValueError):
     """A pose the arm cannot take; the message says which limit and by how much."""
 
 
+class JointLimitError(UnreachableError):
+    """A pose within the arm's reach that every joint solution takes past a joint limit (named, with the excess)."""
+
+
 class SettleTimeout(ContourTeachError, RuntimeError):
     """The arm did not come to rest within the configured time."""
 
 
-class TeachFault(ContourTeachError, RuntimeError):
-    """The session stopped itself: `kind` is clearance, unreachable, max_steps or settle."""
+class EngineFault(ContourTeachError, RuntimeError):
+    """A run (teaching or playback) stopped itself; `kind` says why, `message` says what to change.
+
+    Kinds: clearance (a sensor face would come too near the part), unreachable (a pose outside the
+    arm's limits), settle (the arm did not come to rest), max_moves (the move limit ran out: the run
+    is partial, its knots are kept)."""
 
     def __init__(self, kind: str, message: str):
         super().__init__(f"{kind}: {message}")
         self.kind = kind
         self.message = message
+
+    def to_dict(self) -> dict[str, str]:
+        """As a path document's `fault`."""
+        return {"kind": self.kind, "message": self.message}
+
+
+TeachFault = EngineFault  # the name teaching code has always caught; the same class
+
+
+class DocumentError(ContourTeachError, ValueError):
+    """A path document or knot we refuse; the message names the field and how to fix it."""
 
 
 class PlaybackError(ContourTeachError, ValueError):
@@ -59,5 +78,27 @@ class MeshInvalid(MeshError):
     """A file of a supported type whose content is no usable part (empty, broken, too many faces, wrong size, flat)."""
 
 
-class PartOutOfReach(MeshError):
-    """A part placed so that some of its footprint is outside the annulus the arm can reach."""
+class MeshUnitsImplausible(MeshInvalid):
+    """A part too small or too large in the units given; `suggested_units` is a unit that fits, if any."""
+
+    def __init__(self, message: str, suggestion=None):
+        super().__init__(message)
+        self.suggestion = suggestion  # sim.parts.units.UnitSuggestion | None
+
+    def details(self) -> dict:
+        """Fields an answer carries beside the message, so a form can offer the other unit in one click."""
+        if self.suggestion is None:
+            return {"suggested_units": None, "suggested_extents_mm": None}
+        return {"suggested_units": self.suggestion.units,
+                "suggested_extents_mm": [float(v) for v in self.suggestion.extents_mm]}
+
+
+class VplusError(ContourTeachError, ValueError):
+    """A V+ program the interpreter refuses or stops: `line` (1-based, in the file), `kind` (syntax,
+    unknown statement, undefined, unreachable, joint limit, limit) and `reason`; str() says all three."""
+
+    def __init__(self, line: int, kind: str, reason: str):
+        super().__init__(f"line {line}: {kind}: {reason}")
+        self.line = line
+        self.kind = kind
+        self.reason = reason
