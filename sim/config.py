@@ -114,6 +114,8 @@ class PathConfig:
     workpiece's own start); yaw_deg: direction of travel in the X-Y plane (None = the workpiece's);
     length_mm: contour length; margin_mm: skipped at both ends; step_mm: None = SDD;
     approach_height_mm: TCP height above the table where the approach starts (None = part top + SR + 20);
+    max_steps: moves before the session gives up (None = the algorithm's moves_per_mm x length_mm, 400
+    for Table 1 over the paper's 80 mm);
     search_tol_mm: the bracket a vertical search narrows sensor 1's switching height to (a knot is
     `measured` when its station's height is bracketed this finely); chord_tol_mm: how far
     adaptive_search lets the polyline through the knots leave the contour."""
@@ -124,7 +126,7 @@ class PathConfig:
     margin_mm: float = 0.5
     step_mm: float | None = None
     approach_height_mm: float | None = None
-    max_steps: int = 400
+    max_steps: int | None = None  # None: the algorithm's own allowance for the contour's length
     min_clearance_mm: float = 1.0
     search_tol_mm: float = 0.05
     chord_tol_mm: float = 0.1
@@ -144,7 +146,8 @@ class PathConfig:
             _check_range("path.step_mm", self.step_mm, (0.2, 10.0))
         if self.approach_height_mm is not None:
             _check_range("path.approach_height_mm", self.approach_height_mm, (5.0, 220.0))
-        _check_range("path.max_steps", self.max_steps, (1, 5000))
+        if self.max_steps is not None:
+            _check_range("path.max_steps", self.max_steps, (1, 5000))
         _check_range("path.min_clearance_mm", self.min_clearance_mm, (0.0, 10.0))
         _check_range("path.search_tol_mm", self.search_tol_mm, SEARCH_TOL_RANGE_MM)
         _check_range("path.chord_tol_mm", self.chord_tol_mm, CHORD_TOL_RANGE_MM)

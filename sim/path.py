@@ -67,7 +67,8 @@ class Knot:
     s2: bool | None = _field("sensor 2 (leading, dx_mm ahead) read at rest at the knot", csv=True)
     s1_v: float | None = _field("sensor 1 output", "V")
     s2_v: float | None = _field("sensor 2 output", "V")
-    mode: str | None = _field("the move that brought the tool there: approach, descend, flat or ascend", csv=True)
+    mode: str | None = _field("the move that brought the tool there: approach, descend, flat or ascend "
+                              "(unmeasured: adaptive_search could not reach the surface there)", csv=True)
     drive: list[list[float]] | None = _field("D(i): the whole motion since the previous knot, P(i) = P(i-1) D(i) "
                                              "(4 x 4, Eq. 10)", "mm")
     t4: list[list[float]] | None = _field("T4: the flange pose handed to IK (4 x 4, Eq. 9)", "mm")

@@ -63,6 +63,8 @@ class TeachSession:
         # The algorithm is built from the controller's settings alone and is then fed Observations:
         # it never holds the session, the part or the MuJoCo model.
         self.algorithm = make_algorithm(config.algorithm, Setup.of(self.config))
+        self.move_limit = (path.max_steps if path.max_steps is not None
+                           else math.ceil(self.algorithm.moves_per_mm * path.length_mm))
         self._reads: dict[float, list[tuple[float, bool]]] = {}  # station -> (commanded z, S1) at rest
         self.phase = "start"  # start -> approach -> follow -> done
         self.mode = "approach"
@@ -162,7 +164,7 @@ class TeachSession:
     # --- the loop ----------------------------------------------------------------------------
 
     def _step(self) -> Knot | None:
-        if self.moves >= self.config.path.max_steps:
+        if self.moves >= self.move_limit:
             raise TeachFault("max_steps", f"stopped after {self.moves} moves (path.max_steps); "
                                           "raise it or shorten the contour")
         if self.phase == "start":

@@ -101,6 +101,7 @@ function buildRequest() {
   put(body, "speed", numberField("speed", "Speed"));
   put(body, "seed", numberField("seed", "Seed"));
   body.algorithm = $("algorithm").value;
+  put(body.path, "chord_tol_mm", numberField("chord_tol_mm", "Chord tolerance"));
   return body;
 }
 
@@ -113,9 +114,24 @@ function fillDefaults(defaults) {
   $("length_mm").value = p.length_mm ?? "";
   $("margin_mm").value = p.margin_mm ?? "";
   $("seed").value = defaults.seed ?? 0;
+  $("chord_tol_mm").value = p.chord_tol_mm ?? "";
   if (defaults.algorithm) $("algorithm").value = defaults.algorithm;
   if (defaults.workpiece_id) $("workpiece_id").value = defaults.workpiece_id;
   updatePlaceholders();
+  showAlgorithmSummary();
+}
+
+let algorithmSummaries = {};
+
+// One line under the menu says what the chosen algorithm does (the engine's own summary of it).
+function showAlgorithmSummary() {
+  $("algorithm-summary").textContent = algorithmSummaries[$("algorithm").value] || "";
+}
+
+function fillAlgorithms(list) {
+  algorithmSummaries = Object.fromEntries(list.map((a) => [a.name, a.summary]));
+  for (const o of $("algorithm").options) o.title = algorithmSummaries[o.value] || "";
+  showAlgorithmSummary();
 }
 
 function updatePlaceholders() {
@@ -213,6 +229,11 @@ function renderResults(d) {
   $("follow-std").textContent = fmt(f.std_mm);
   $("follow-max").textContent = fmt(f.max_abs_mm);
   $("follow-span").textContent = fmt(f.span_mm, 1);
+  $("metric-measured-n").textContent = m.measured_n ?? "—";
+  $("metric-measured-rms").textContent = fmt(m.measured_rms_mm, 3);
+  $("metric-measured-max").textContent = fmt(m.measured_max_abs_mm, 3);
+  $("metric-chord-max").textContent = fmt(m.chord_max_mm, 3);
+  $("metric-coverage").textContent = fmt(m.coverage, 3);
   drawPlots(d);
 }
 
@@ -222,29 +243,35 @@ function drawPlots(d) {
   const width = Math.min(620, Math.max(320, (document.body.clientWidth - 80) / 2));
   const knots = d.knots || [];
   const ks = knots.map((k) => k.s_mm);
-  const traced = knots.map((k) => k.surface_z_mm);
-  const errs = knots.map((k) => k.error_mm);
+  // Measured knots (S1's height bracketed) and unmeasured ones (only a bound) as two point series.
+  const unmeasured = knots.map((k) => k.measured === false);
+  const split = (v) => [v.map((x, i) => (unmeasured[i] ? null : x)), v.map((x, i) => (unmeasured[i] ? x : null))];
+  const [traced, tracedOut] = split(knots.map((k) => k.surface_z_mm));
+  const [errs, errsOut] = split(knots.map((k) => k.error_mm));
+  const hollow = { show: true, size: 7, stroke: "#888", fill: "#fff", width: 1.5 };
   const truth = d.true_contour_mm || { s_mm: [], z_mm: [] };
   const axes = (ylabel) => [
     { label: "s along the path [mm]" },
     { label: ylabel },
   ];
-  const joined = uPlot.join([[truth.s_mm, truth.z_mm], [ks, traced]]);
+  const joined = uPlot.join([[truth.s_mm, truth.z_mm], [ks, traced, tracedOut]]);
   plots.push(new uPlot({
     width, height: 280, scales: { x: { time: false } }, axes: axes("height [mm]"),
     series: [
       {},
       { label: "true geometry w", stroke: "#2f6fed", width: 2, spanGaps: true, points: { show: false } },
-      { label: "traced z", stroke: "#f07c00", width: 1.5, spanGaps: true, points: { show: true, size: 6, fill: "#f07c00" } },
+      { label: "traced z (measured)", stroke: "#f07c00", width: 1.5, spanGaps: true, points: { show: true, size: 6, fill: "#f07c00" } },
+      { label: "unmeasured (bound only)", stroke: "#888", width: 0, points: hollow },
     ],
   }, joined, $("plot-contour")));
   plots.push(new uPlot({
     width, height: 280, scales: { x: { time: false } }, axes: axes("ε [mm]"),
     series: [
       {},
-      { label: "ε = w − z", stroke: "#c0392b", width: 1.5, points: { show: true, size: 6, fill: "#c0392b" } },
+      { label: "ε = w − z (measured)", stroke: "#c0392b", width: 1.5, spanGaps: true, points: { show: true, size: 6, fill: "#c0392b" } },
+      { label: "unmeasured", stroke: "#888", width: 0, points: hollow },
     ],
-  }, [ks, errs], $("plot-error")));
+  }, [ks, errs, errsOut], $("plot-error")));
 }
 
 // --- sessions list -----------------------------------------------------------------------------
@@ -351,6 +378,7 @@ async function init() {
   $("btn-resume").onclick = control("resume");
   $("btn-stop").onclick = control("stop");
   $("workpiece_id").onchange = updatePlaceholders;
+  $("algorithm").onchange = showAlgorithmSummary;
   updateButtons();
   try {
     workpieces = await api("GET", "/api/workpieces");
@@ -360,6 +388,7 @@ async function init() {
       o.textContent = w.name;
       return o;
     }));
+    fillAlgorithms(await api("GET", "/api/sessions/algorithms"));
     fillDefaults(await api("GET", "/api/sessions/defaults"));
   } catch (e) {
     showError(e.message);

@@ -13,6 +13,7 @@ from pydantic import BaseModel, ConfigDict, Field
 from app.api.deps import ManagerDep as Manager
 from app.api.deps import SessionDep as Session
 from app.api.deps import ViewerDep
+from sim.algorithms import algorithm_summaries
 from app.sessions.manager import TERMINAL_STATES
 
 router = APIRouter(prefix="/sessions", tags=["sessions"])
@@ -43,7 +44,12 @@ class PathIn(BaseModel):
     margin_mm: float | None = Field(None, ge=0, le=100, description="safety margin at both ends [mm]")
     step_mm: float | None = Field(None, gt=0, le=100, description="step length; empty = SDD [mm]")
     approach_height_mm: float | None = Field(None, gt=0, le=1000, description="TCP height where the approach starts [mm]")
-    max_steps: int | None = Field(None, ge=1, le=100_000, description="moves before the session gives up")
+    max_steps: int | None = Field(None, ge=1, le=100_000, description="moves before the session gives up "
+                                  "(empty: the algorithm's allowance for the length)")
+    search_tol_mm: float | None = Field(None, gt=0, le=10, description="bracket of a vertical search; a knot "
+                                        "is measured when its height is bracketed this finely [mm]")
+    chord_tol_mm: float | None = Field(None, gt=0, le=50, description="adaptive_search: how far the polyline "
+                                       "through the knots may leave the contour [mm]")
 
 
 class PlacementIn(BaseModel):
@@ -61,8 +67,8 @@ class SessionIn(BaseModel):
     placement: PlacementIn | None = None
     tool: ToolIn | None = None
     path: PathIn | None = None
-    algorithm: Literal["dual_sensor", "edge_search"] | None = Field(
-        None, description="dual_sensor: the paper's Table 1; edge_search: searches sensor 1's switching height at each station")
+    algorithm: Literal["dual_sensor", "edge_search", "adaptive_search"] | None = Field(
+        None, description="; ".join(f"{name}: {line}" for name, line in algorithm_summaries().items()))
     speed: float = Field(1.0, ge=0, le=1000, description="real-time factor; 0 = as fast as possible")
     seed: int | None = Field(None, ge=0, le=2**32 - 1)
 
@@ -80,6 +86,12 @@ class SessionIn(BaseModel):
 def defaults(request: Request) -> dict[str, Any]:
     """The engine's default parameters (the paper's run), to prefill a form."""
     return request.app.state.defaults
+
+
+@router.get("/algorithms")
+def algorithms() -> list[dict[str, str]]:
+    """The teaching algorithms, each with its one-line description (the page's algorithm menu)."""
+    return [{"name": name, "summary": line} for name, line in algorithm_summaries().items()]
 
 
 @router.post("", status_code=201)

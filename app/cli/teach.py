@@ -8,6 +8,7 @@ import json
 import sys
 from pathlib import Path
 
+from sim.algorithms import ALGORITHMS, algorithm_summaries
 from sim.config import ConfigError, PathConfig, ToolConfig, TeachConfig
 from sim.metrics import PAPER_RESULT, knot_metrics
 from sim.parts.orientation import UP_AXIS_CHOICES
@@ -60,10 +61,17 @@ def add_run_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--step-mm", type=float, default=None, help="step length [mm] (default: SDD)")
     p.add_argument("--approach-height-mm", type=float, default=None,
                    help="TCP height where the approach starts [mm] (default: part top + SR + 20)")
-    p.add_argument("--max-steps", type=int, default=_P.max_steps, help="moves before giving up (default 400)")
-    p.add_argument("--algorithm", default="dual_sensor", choices=["dual_sensor", "edge_search"],
-                   help="dual_sensor: the paper's Table 1 (default); edge_search: beyond the paper, searches "
-                        "sensor 1's switching height at every station (about 4x the moves)")
+    p.add_argument("--max-steps", type=int, default=None,
+                   help="moves before giving up (default: the algorithm's allowance for the length, 400 for "
+                        "Table 1 over 80 mm)")
+    p.add_argument("--algorithm", default="dual_sensor", choices=list(ALGORITHMS),
+                   help="; ".join(f"{name}: {line}" for name, line in algorithm_summaries().items()))
+    p.add_argument("--chord-tol-mm", type=float, default=_P.chord_tol_mm,
+                   help="adaptive_search: how far the polyline through the knots may leave the contour [mm] "
+                        "(default 0.1)")
+    p.add_argument("--search-tol-mm", type=float, default=_P.search_tol_mm,
+                   help="the bracket a vertical search narrows sensor 1's switching height to; a knot is "
+                        "measured when bracketed this finely [mm] (default 0.05)")
     p.add_argument("--seed", type=int, default=0, help="random seed of the sensor noise (default 0)")
 
 
@@ -79,7 +87,8 @@ def config_from_args(args: argparse.Namespace) -> TeachConfig:
         "tool": {"sdd_mm": args.sdd_mm, "dx_mm": args.dx_mm, "sr_mm": args.sr_mm, "preset": args.preset},
         "path": {"start_mm": start, "yaw_deg": args.yaw_deg, "length_mm": args.length_mm or _P.length_mm,
                  "margin_mm": args.margin_mm, "step_mm": args.step_mm,
-                 "approach_height_mm": args.approach_height_mm, "max_steps": args.max_steps},
+                 "approach_height_mm": args.approach_height_mm, "max_steps": args.max_steps,
+                 "chord_tol_mm": args.chord_tol_mm, "search_tol_mm": args.search_tol_mm},
         "algorithm": args.algorithm, "seed": args.seed,
     })
 

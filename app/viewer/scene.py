@@ -41,6 +41,7 @@ MM = 1e-3  # metres per millimetre
 _BEAM_ON = np.array([40, 200, 60], dtype=np.uint8)
 _BEAM_OFF = np.array([200, 60, 50], dtype=np.uint8)
 _KNOT_COLOR = (255, 170, 0)
+_UNMEASURED_KNOT_COLOR = (150, 150, 150)  # a knot whose height is only bounded (measured: false)
 _TRACE_COLOR = (255, 120, 0)
 _TRUE_COLOR = (40, 110, 255)
 _WORKPIECE_COLOR = (170, 175, 185)
@@ -174,6 +175,12 @@ def knot_points_mm(knots: list[dict]) -> tuple[np.ndarray, np.ndarray]:
     tcp = np.array([[k.x_mm, k.y_mm, k.z_mm] for k in typed], dtype=np.float64).reshape(-1, 3)
     traced = np.array([[k.x_mm, k.y_mm, k.surface_z_mm] for k in typed], dtype=np.float64).reshape(-1, 3)
     return tcp, traced
+
+
+def knot_colors(knots: list[dict]) -> np.ndarray:
+    """(n, 3) uint8: measured knots in the knot colour, those whose height is only bounded in grey."""
+    grey = [k.get("measured") is False for k in knots]
+    return np.array([_UNMEASURED_KNOT_COLOR if g else _KNOT_COLOR for g in grey], dtype=np.uint8).reshape(-1, 3)
 
 
 def _segments(points: np.ndarray) -> np.ndarray:
@@ -368,6 +375,7 @@ class Viewer:
             return
         tcp, traced = knot_points_mm(knots)
         self.knots.points = (tcp * MM).astype(np.float32)  # the taught path: where the program sends the TCP
+        self.knots.colors = knot_colors(knots)
         self.knots.visible = True
         self.trace.points = _segments(traced * MM)  # the traced contour, to compare with the true one
 

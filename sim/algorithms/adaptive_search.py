@@ -47,8 +47,9 @@ SPLIT_FRACTION = 0.5 - 0.0123  # of chord_tol, for the curvature rule
 class AdaptiveSearch:
     """See the module docstring. Built from a Setup; fed Observations; answers Moves."""
 
-    summary = ("beyond Table 1: brackets sensor 1's height at stations spaced to chord_tol, turns sensor 2 "
-               "with J4 to lead or trail, climbs walls in place, drops down cliffs, marks unmeasurable knots")
+    summary = ("beyond Table 1: brackets sensor 1's height at stations spaced to chord_tol_mm, sensor 2 turned "
+               "aside by J4, climbs walls in place, finds cliffs, flags knots out of the tool's reach")
+    moves_per_mm = 40.0  # the steep parts take up to ~15 moves per mm near their walls
     drives_approach = True  # it searches down from the approach height itself
 
     def __init__(self, setup: Setup):

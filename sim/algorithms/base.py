@@ -74,5 +74,6 @@ class Algorithm(Protocol):
     """Decides the next move from what the controller observed (built from a Setup alone)."""
 
     summary: str  # one line for the CLI, the API's meta and the page
+    moves_per_mm: float  # the moves it is allowed per mm of contour when path.max_steps is not given
 
     def next_move(self, obs: Observation) -> Move: ...

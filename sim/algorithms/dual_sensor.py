@@ -16,6 +16,7 @@ class DualSensorLogic:
     """
 
     summary = "the paper's Table 1: one SDD step per move, decided by the two switches (default)"
+    moves_per_mm = 5.0  # 400 moves over the paper's 80 mm
 
     def __init__(self, setup: Setup):
         self.step_mm = setup.step_mm

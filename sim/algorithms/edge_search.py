@@ -18,6 +18,7 @@ class EdgeSearch:
     """
 
     summary = "beyond the paper: searches sensor 1's switching height at every Table-1 station (~4x the moves)"
+    moves_per_mm = 25.0
     climb_steps = 2.0
 
     def __init__(self, setup: Setup, max_probes: int = 16):
