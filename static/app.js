@@ -243,35 +243,38 @@ function drawPlots(d) {
   const width = Math.min(620, Math.max(320, (document.body.clientWidth - 80) / 2));
   const knots = d.knots || [];
   const ks = knots.map((k) => k.s_mm);
-  // Measured knots (S1's height bracketed) and unmeasured ones (only a bound) as two point series.
-  const unmeasured = knots.map((k) => k.measured === false);
-  const split = (v) => [v.map((x, i) => (unmeasured[i] ? null : x)), v.map((x, i) => (unmeasured[i] ? x : null))];
-  const [traced, tracedOut] = split(knots.map((k) => k.surface_z_mm));
-  const [errs, errsOut] = split(knots.map((k) => k.error_mm));
-  const hollow = { show: true, size: 7, stroke: "#888", fill: "#fff", width: 1.5 };
+  const traced = knots.map((k) => k.surface_z_mm);
+  // Knots where sensor 1's switching height was not found (over a hole, past a drop) ringed; Table 1
+  // measures none by that rule, so a run without a single measured knot is drawn as the paper's.
+  const anyMeasured = knots.some((k) => k.measured === true);
+  const unmeasured = knots.map((k) => (anyMeasured && k.measured === false ? k.surface_z_mm : null));
+  const errs = knots.map((k) => k.error_mm);
   const truth = d.true_contour_mm || { s_mm: [], z_mm: [] };
   const axes = (ylabel) => [
     { label: "s along the path [mm]" },
     { label: ylabel },
   ];
-  const joined = uPlot.join([[truth.s_mm, truth.z_mm], [ks, traced, tracedOut]]);
+  const joined = uPlot.join([[truth.s_mm, truth.z_mm], [ks, traced, unmeasured]]);
   plots.push(new uPlot({
     width, height: 280, scales: { x: { time: false } }, axes: axes("height [mm]"),
     series: [
       {},
       { label: "true geometry w", stroke: "#2f6fed", width: 2, spanGaps: true, points: { show: false } },
-      { label: "traced z (measured)", stroke: "#f07c00", width: 1.5, spanGaps: true, points: { show: true, size: 6, fill: "#f07c00" } },
-      { label: "unmeasured (bound only)", stroke: "#888", width: 0, points: hollow },
+      { label: "traced z", stroke: "#f07c00", width: 1.5, spanGaps: true, points: { show: true, size: 6, fill: "#f07c00" } },
+      { label: "unmeasured", stroke: "#555555", width: 0, spanGaps: false,
+        points: { show: true, size: 10, width: 2, fill: "#ffffff", stroke: "#555555" } },
     ],
   }, joined, $("plot-contour")));
+  $("plot-contour").dataset.unmeasured = String(unmeasured.filter((v) => v !== null).length);
   plots.push(new uPlot({
     width, height: 280, scales: { x: { time: false } }, axes: axes("ε [mm]"),
     series: [
       {},
-      { label: "ε = w − z (measured)", stroke: "#c0392b", width: 1.5, spanGaps: true, points: { show: true, size: 6, fill: "#c0392b" } },
-      { label: "unmeasured", stroke: "#888", width: 0, points: hollow },
+      { label: "ε = w − z", stroke: "#c0392b", width: 1.5, spanGaps: true, points: { show: true, size: 6, fill: "#c0392b" } },
+      { label: "unmeasured", stroke: "#555555", width: 0, spanGaps: false,
+        points: { show: true, size: 10, width: 2, fill: "#ffffff", stroke: "#555555" } },
     ],
-  }, [ks, errs, errsOut], $("plot-error")));
+  }, [ks, errs, knots.map((k, i) => (unmeasured[i] === null ? null : k.error_mm))], $("plot-error")));
 }
 
 // --- sessions list -----------------------------------------------------------------------------
@@ -388,7 +391,7 @@ async function init() {
       o.textContent = w.name;
       return o;
     }));
-    fillAlgorithms(await api("GET", "/api/sessions/algorithms"));
+    fillAlgorithms((await api("GET", "/api/meta")).algorithms);
     fillDefaults(await api("GET", "/api/sessions/defaults"));
   } catch (e) {
     showError(e.message);

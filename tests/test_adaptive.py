@@ -128,7 +128,7 @@ def test_the_algorithm_sees_only_the_switches_and_its_own_poses():
 
 
 def test_api_teaches_with_adaptive_search(live_client):
-    algos = live_client.get("/api/sessions/algorithms").json()
+    algos = live_client.get("/api/meta").json()["algorithms"]
     assert [a["name"] for a in algos] == ["dual_sensor", "edge_search", "adaptive_search"]
     assert all(a["summary"] for a in algos)
     r = live_client.post("/api/sessions", json={"speed": 0, "algorithm": "adaptive_search",
