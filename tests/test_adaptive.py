@@ -75,7 +75,7 @@ class Recording:
 
     def __init__(self, inner):
         self.inner = inner
-        self.summary, self.moves_per_mm = inner.summary, inner.moves_per_mm
+        self.summary, self.moves_per_station = inner.summary, inner.moves_per_station
         self.drives_approach = inner.drives_approach
         self.seen: list[Observation] = []
         self.moves: list[Move] = []

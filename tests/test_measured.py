@@ -53,8 +53,7 @@ def plate():
 
 
 def _run(plate, algorithm: str):
-    cfg = TeachConfig.from_dict({"algorithm": algorithm, "path": {"start_mm": [370.0, 0.0], "length_mm": 20.0,
-                                                                  "max_steps": 2000}})
+    cfg = TeachConfig.from_dict({"algorithm": algorithm, "path": {"start_mm": [370.0, 0.0], "length_mm": 20.0}})
     return cfg, TeachSession(cfg, workpiece=plate).run()
 
 

@@ -94,6 +94,8 @@ class SessionStatus(Out):
     s2: bool | None = None
     knot_count: int
     error: str | None = None
+    partial: bool | None = Field(None, description="the run stopped before the contour's end (a fault, e.g. the move "
+                                                   "limit) and keeps the knots it has")
 
 
 class SessionSummary(SessionStatus):

@@ -61,9 +61,9 @@ def add_run_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--step-mm", type=float, default=None, help="step length [mm] (default: SDD)")
     p.add_argument("--approach-height-mm", type=float, default=None,
                    help="TCP height where the approach starts [mm] (default: part top + SR + 20)")
-    p.add_argument("--max-steps", type=int, default=None,
-                   help="moves before giving up (default: the algorithm's allowance for the length, 400 for "
-                        "Table 1 over 80 mm)")
+    p.add_argument("--max-moves", "--max-steps", dest="max_moves", type=int, default=None,
+                   help="moves before the run stops and keeps the knots it has (partial); default: scaled to the "
+                        "contour's length, the step and the algorithm (--max-steps is its old name)")
     p.add_argument("--algorithm", default="dual_sensor", choices=list(ALGORITHMS),
                    help="; ".join(f"{name}: {line}" for name, line in algorithm_summaries().items()))
     p.add_argument("--chord-tol-mm", type=float, default=_P.chord_tol_mm,
@@ -87,7 +87,7 @@ def config_from_args(args: argparse.Namespace) -> TeachConfig:
         "tool": {"sdd_mm": args.sdd_mm, "dx_mm": args.dx_mm, "sr_mm": args.sr_mm, "preset": args.preset},
         "path": {"start_mm": start, "yaw_deg": args.yaw_deg, "length_mm": args.length_mm or _P.length_mm,
                  "margin_mm": args.margin_mm, "step_mm": args.step_mm,
-                 "approach_height_mm": args.approach_height_mm, "max_steps": args.max_steps,
+                 "approach_height_mm": args.approach_height_mm, "max_moves": args.max_moves,
                  "chord_tol_mm": args.chord_tol_mm, "search_tol_mm": args.search_tol_mm},
         "algorithm": args.algorithm, "seed": args.seed,
     })

@@ -49,7 +49,9 @@ class AdaptiveSearch:
 
     summary = ("beyond Table 1: brackets sensor 1's height at stations spaced to chord_tol_mm, sensor 2 turned "
                "aside by J4, climbs walls in place, finds cliffs, flags knots out of the tool's reach")
-    moves_per_mm = 40.0  # the steep parts take up to ~15 moves per mm near their walls
+    # Per SDD of travel: its stations are searched to the tolerance, split at bends and walls and
+    # revisited to record in order; the steep parts take up to ~15 moves per SDD near their walls.
+    moves_per_station = 20
     drives_approach = True  # it searches down from the approach height itself
 
     def __init__(self, setup: Setup):

@@ -24,7 +24,6 @@ class EdgeSearch:
     """
 
     summary = "beyond the paper: searches sensor 1's switching height at every Table-1 station (~4x the moves)"
-    moves_per_mm = 25.0
     climb_steps = 2.0
 
     def __init__(self, setup: Setup, max_probes: int = 16):
@@ -36,6 +35,11 @@ class EdgeSearch:
         self._measured_z: float | None = None  # height of the last knot where S1 was found on
         self._need_forward = True
         self._new_station()
+
+    @property
+    def moves_per_station(self) -> int:
+        """The forward step, at most max_probes probes, and the move back to the highest ON height."""
+        return self.max_probes + 2
 
     def _new_station(self) -> None:
         self._station_z = self._z  # arrival height at this station
