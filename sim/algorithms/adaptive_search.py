@@ -1,6 +1,7 @@
 """adaptive_search: sensor 1's switching height bracketed at stations spaced by the contour, kept clear by what the switches showed.
 
-The same two switches and the same tool as Table 1, used to their physical limit (GUIDE §9):
+The same two switches and the same tool as Table 1, used to their physical limit (sensor 1 measures
+wherever its face can be brought to SR above the surface with the clearance kept over its whole disc):
 - at each station the TCP searches vertically for sensor 1's switching height, always from above (so a
   hysteretic switch is always read on its off-to-on edge), galloping down and bisecting to
   search_tol_mm, and records the knot at the highest height read on;

@@ -1,4 +1,4 @@
-"""Steep test parts at the tool's physical limit (GUIDE §9): a groove, a step up, a 60 deg ramp, a V-notch, cliffs.
+"""Steep test parts at the tool's physical limit (face disc 6 mm, clearance 1 mm, SR 15 mm): groove, step, ramps, V-notch, cliffs.
 
 Each is a height profile over 0..80 mm taught along u, extruded like the built-ins. They are not in the
 catalogue (the page's part list): the benchmark and the tests place them with `steep_workpiece`, and a
