@@ -9,6 +9,15 @@ let current = null;      // id of the session this page follows (and its viewer 
 let currentState = null;
 let events = null;       // EventSource of the current session
 let plots = [];
+let liveKnots = [];      // the knots of the followed session so far, for the live plots
+let liveTruth = null;    // its true contour (s_mm, z_mm), from the session's detail
+let plotTimer = null;
+
+// This page's own 3D view: the server draws into it only what this page chose (its session or
+// previewed part), whatever other pages watch. getRandomValues, not randomUUID: the latter needs
+// a secure context, and the app is served over plain http on a lab network.
+const VIEW_ID = Array.from(crypto.getRandomValues(new Uint8Array(12)), (b) => b.toString(16).padStart(2, "0")).join("");
+const viewQuery = (sep = "?") => `${sep}view=${VIEW_ID}`;
 
 // --- API ---------------------------------------------------------------------------------------
 
@@ -175,6 +184,8 @@ function updateButtons() {
 function follow(id) {
   if (events) { events.close(); events = null; }
   current = id;
+  liveKnots = [];
+  liveTruth = null;
   const es = new EventSource(`/api/sessions/${id}/events`);
   events = es;
   es.addEventListener("status", (e) => applyStatus(JSON.parse(e.data)));
@@ -182,6 +193,9 @@ function follow(id) {
     const k = JSON.parse(e.data).knot;
     const el = $("knot-count");
     el.textContent = String(Math.max(Number(el.textContent) || 0, k.i + 1));
+    if (id !== current) return;
+    if (!liveKnots.some((q) => q.i === k.i)) liveKnots.push(k);
+    plotSoon();
   });
   es.addEventListener("end", () => {
     es.close();
@@ -204,7 +218,14 @@ async function loadDetail(id) {
     if (id !== current) return;
     applyStatus(d);
     $("knot-count").textContent = d.knots.length;
-    if (d.state === "done" || d.state === "failed" || d.state === "stopped") renderResults(d);
+    liveTruth = d.true_contour_mm;
+    // Knots that came by the event stream meanwhile stay; the detail fills in any before it.
+    const seen = new Set(d.knots.map((k) => k.i));
+    liveKnots = d.knots.concat(liveKnots.filter((k) => !seen.has(k.i)));
+    const finished = d.state === "done" || d.state === "failed" || d.state === "stopped";
+    if (finished) liveKnots = d.knots; // the final document's knots
+    drawPlots(liveTruth, liveKnots, d.state);
+    if (finished) renderResults(d);
   } catch (e) {
     showError(e.message);
   }
@@ -234,47 +255,103 @@ function renderResults(d) {
   $("metric-measured-max").textContent = fmt(m.measured_max_abs_mm, 3);
   $("metric-chord-max").textContent = fmt(m.chord_max_mm, 3);
   $("metric-coverage").textContent = fmt(m.coverage, 3);
-  drawPlots(d);
 }
 
-function drawPlots(d) {
+// --- live plots --------------------------------------------------------------------------------
+
+// At most 4 redraws a second however fast knots come (speed 0 sends hundreds in a burst).
+function plotSoon() {
+  if (plotTimer) return;
+  plotTimer = setTimeout(() => {
+    plotTimer = null;
+    if (liveTruth) drawPlots(liveTruth, liveKnots, currentState);
+  }, 250);
+}
+
+// Knots where sensor 1's switching height was not found (over a hole, past a drop) are ringed; Table 1
+// measures none by that rule, so a run without a single measured knot is drawn as the paper's.
+function unmeasuredOf(knots) {
+  const anyMeasured = knots.some((k) => k.measured === true);
+  return (k) => anyMeasured && k.measured === false;
+}
+
+function plotData(truth, knots) {
+  const sorted = knots.slice().sort((a, b) => a.s_mm - b.s_mm);
+  const ringed = unmeasuredOf(sorted);
+  const ks = sorted.map((k) => k.s_mm);
+  const traced = sorted.map((k) => k.surface_z_mm);
+  const unmeasured = sorted.map((k) => (ringed(k) ? k.surface_z_mm : null));
+  const errs = sorted.map((k) => k.error_mm);
+  const errsUnmeasured = sorted.map((k) => (ringed(k) ? k.error_mm : null));
+  const t = truth || { s_mm: [], z_mm: [] };
+  return {
+    contour: uPlot.join([[t.s_mm, t.z_mm], [ks, traced, unmeasured]]),
+    error: [ks, errs, errsUnmeasured],
+    unmeasured: unmeasured.filter((v) => v !== null).length,
+  };
+}
+
+function drawPlots(truth, knots, state) {
+  $("live-plots").hidden = false;
+  $("plots-state").textContent = LIVE.includes(state) ? `(${knots.length} knots so far)` : `(${knots.length} knots)`;
+  const data = plotData(truth, knots);
+  $("plot-contour").dataset.unmeasured = String(data.unmeasured);
+  $("plot-contour").dataset.knots = String(knots.length);
+  if (plots.length === 2) { // the same charts, new data: no flicker while the session runs
+    plots[0].setData(data.contour);
+    plots[1].setData(data.error);
+    return;
+  }
   plots.forEach((p) => p.destroy());
   plots = [];
   const width = Math.min(620, Math.max(320, (document.body.clientWidth - 80) / 2));
-  const knots = d.knots || [];
-  const ks = knots.map((k) => k.s_mm);
-  const traced = knots.map((k) => k.surface_z_mm);
-  // Knots where sensor 1's switching height was not found (over a hole, past a drop) ringed; Table 1
-  // measures none by that rule, so a run without a single measured knot is drawn as the paper's.
-  const anyMeasured = knots.some((k) => k.measured === true);
-  const unmeasured = knots.map((k) => (anyMeasured && k.measured === false ? k.surface_z_mm : null));
-  const errs = knots.map((k) => k.error_mm);
-  const truth = d.true_contour_mm || { s_mm: [], z_mm: [] };
   const axes = (ylabel) => [
     { label: "s along the path [mm]" },
     { label: ylabel },
   ];
-  const joined = uPlot.join([[truth.s_mm, truth.z_mm], [ks, traced, unmeasured]]);
+  const ring = { stroke: "#555555", width: 0, spanGaps: false,
+    points: { show: true, size: 10, width: 2, fill: "#ffffff", stroke: "#555555" } };
   plots.push(new uPlot({
     width, height: 280, scales: { x: { time: false } }, axes: axes("height [mm]"),
     series: [
       {},
       { label: "true geometry w", stroke: "#2f6fed", width: 2, spanGaps: true, points: { show: false } },
       { label: "traced z", stroke: "#f07c00", width: 1.5, spanGaps: true, points: { show: true, size: 6, fill: "#f07c00" } },
-      { label: "unmeasured", stroke: "#555555", width: 0, spanGaps: false,
-        points: { show: true, size: 10, width: 2, fill: "#ffffff", stroke: "#555555" } },
+      { label: "unmeasured", ...ring },
     ],
-  }, joined, $("plot-contour")));
-  $("plot-contour").dataset.unmeasured = String(unmeasured.filter((v) => v !== null).length);
+  }, data.contour, $("plot-contour")));
   plots.push(new uPlot({
     width, height: 280, scales: { x: { time: false } }, axes: axes("ε [mm]"),
     series: [
       {},
       { label: "ε = w − z", stroke: "#c0392b", width: 1.5, spanGaps: true, points: { show: true, size: 6, fill: "#c0392b" } },
-      { label: "unmeasured", stroke: "#555555", width: 0, spanGaps: false,
-        points: { show: true, size: 10, width: 2, fill: "#ffffff", stroke: "#555555" } },
+      { label: "unmeasured", ...ring },
     ],
-  }, [ks, errs, knots.map((k, i) => (unmeasured[i] === null ? null : k.error_mm))], $("plot-error")));
+  }, data.error, $("plot-error")));
+}
+
+// --- the 3D view's camera ----------------------------------------------------------------------
+
+async function setCamera(body) {
+  try {
+    const st = await api("POST", `/api/viewer/camera${viewQuery()}`, body);
+    document.querySelectorAll("#camera-bar .preset").forEach((b) => {
+      b.setAttribute("aria-pressed", String(b.dataset.preset === st.preset));
+    });
+    $("follow-tool").checked = st.follow;
+  } catch (e) {
+    showError(e.message);
+  }
+}
+
+function initViewer() {
+  const ws = `${location.protocol === "https:" ? "wss" : "ws"}://${location.host}/viser/ws/${VIEW_ID}`;
+  $("viewer-frame").src = `/viser/?websocket=${encodeURIComponent(ws)}`;
+  $("viewer-frame").dataset.view = VIEW_ID;
+  document.querySelectorAll("#camera-bar .preset").forEach((b) => {
+    b.onclick = () => setCamera({ preset: b.dataset.preset });
+  });
+  $("follow-tool").onchange = () => setCamera({ follow: $("follow-tool").checked });
 }
 
 // --- sessions list -----------------------------------------------------------------------------
@@ -317,7 +394,7 @@ async function refreshList() {
 async function select(id) {
   showError("");
   try {
-    await api("POST", `/api/sessions/${id}/view`);
+    await api("POST", `/api/sessions/${id}/view${viewQuery()}`);
     $("results").hidden = true;
     follow(id);
     await loadDetail(id);
@@ -355,7 +432,9 @@ async function startSession(ev) {
     current = created.id;
     applyStatus(created);
     follow(created.id);
+    await api("POST", `/api/sessions/${created.id}/view${viewQuery()}`); // this page's view shows it
     await api("POST", `/api/sessions/${created.id}/start`);
+    loadDetail(created.id); // the true contour for the live plots
     refreshList();
   } catch (e) {
     showError(e.message);
@@ -376,6 +455,7 @@ function control(action) {
 }
 
 async function init() {
+  initViewer();
   $("params").addEventListener("submit", startSession);
   $("btn-pause").onclick = control("pause");
   $("btn-resume").onclick = control("resume");
@@ -402,6 +482,6 @@ async function init() {
 }
 
 // For static/programs.js: which session the page follows, and following another (a playback).
-window.contourTeach = { current: () => current, select: (id) => select(id) };
+window.contourTeach = { current: () => current, select: (id) => select(id), viewQuery };
 
 init();
