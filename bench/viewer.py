@@ -102,6 +102,8 @@ def main() -> int:
         clients = viewer.client_count()
 
         sid = http.post(f"{base}/api/sessions", json={"speed": SPEED}).json()["id"]
+        for page in pages:  # each page has its own view: both show this session
+            http.post(f"{base}/api/sessions/{sid}/view", params={"view": page.get_attribute("#viewer-frame", "data-view")})
         frames0, busy0 = viewer.frames, viewer.busy_s
         viewer.frame_costs_s.clear()
         t0 = time.perf_counter()
