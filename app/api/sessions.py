@@ -61,6 +61,10 @@ class PathIn(BaseModel):
                                               "empty = scaled to the contour's length, the step and the algorithm")
     max_steps: int | None = Field(None, ge=MAX_MOVES_RANGE[0], le=MAX_MOVES_RANGE[1], deprecated=True,
                                   description="the old name of max_moves (read as it)")
+    search_tol_mm: float | None = Field(None, gt=0, le=10, description="bracket of a vertical search; a knot "
+                                        "is measured when its height is bracketed this finely [mm]")
+    chord_tol_mm: float | None = Field(None, gt=0, le=50, description="adaptive_search: how far the polyline "
+                                       "through the knots may leave the contour [mm]")
 
 
 class PlacementIn(BaseModel):
