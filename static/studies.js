@@ -151,8 +151,9 @@
     try {
       const parts = await api("GET", "/api/workpieces");
       parts.forEach((w, i) => checkbox("study-parts", w.id, w.name, i < 2));
-      const algorithms = ["dual_sensor", "edge_search"];
-      algorithms.forEach((a) => checkbox("study-algorithms", a, a, true));
+      // The engine's algorithms from /api/meta (one registry); the paper's Table 1 and edge_search ticked.
+      const algorithms = (await api("GET", "/api/meta")).algorithms.map((a) => a.name);
+      algorithms.forEach((a) => checkbox("study-algorithms", a, a, a === "dual_sensor" || a === "edge_search"));
       const metrics = ["mse_mm2", "std_mm", "max_abs_mm", "rms_mm", "coverage"];
       $("study-metric").replaceChildren(...metrics.map((m) => el("option", { value: m, textContent: m })));
       showSize();
