@@ -271,8 +271,12 @@ class AdaptiveSearch:
                 if lo is None:  # gallop down (never below the floor)
                     target = max(z - step, floor)
                     if start_z is not None and hi is not None and z > start_z + self.tol:
-                        target = max(start_z, floor)  # held up by the way here: straight to the start
-                        start_z = None
+                        # Held up on the way here: straight to the start, as far as the floor allows; the
+                        # start is kept until reached (each read off lowers the floor), so the bracket
+                        # is opened around the prediction rather than galloped into from far above.
+                        target = max(start_z, floor)
+                        if target <= start_z + 1e-9:
+                            start_z = None
                     if target >= z - 1e-6:
                         if DEBUG:
                             t = self.terrain
