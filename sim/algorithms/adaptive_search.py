@@ -261,7 +261,7 @@ class AdaptiveSearch:
                     step = min(2.0 * step, 4.0)
                     continue
                 if lo is None:  # on, but carried over from an earlier on: go above the band, come down
-                    yield from self._move(up=max(hi, z + self._reset_mm) - z)
+                    yield from self._move(up=max(hi, z) + self._reset_mm - z)
                     step = 4 * self.tol
                     continue
             else:
@@ -295,8 +295,10 @@ class AdaptiveSearch:
                 break
             mid = 0.5 * (lo + hi)
             if self.obs.s1 and hysteretic:
-                # Back above the hysteresis band so the next read comes from above again.
-                yield from self._move(up=max(hi, z + self._reset_mm) - z)
+                # Back above the hysteresis band so the next read comes from above again. The band is
+                # measured from the switching height, which may be anywhere up to hi (the lowest read
+                # off), not from where it read on: from z a wide bracket needs a second climb.
+                yield from self._move(up=max(hi, z) + self._reset_mm - z)
                 if self.obs.s1:
                     continue
             yield from self._move(up=mid - self.obs.z_mm)
