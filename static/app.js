@@ -353,6 +353,7 @@ async function init() {
   $("workpiece_id").onchange = updatePlaceholders;
   updateButtons();
   try {
+    await loadMeta();  // static/meta.js: selects, ranges and defaults from GET /api/meta
     workpieces = await api("GET", "/api/workpieces");
     $("workpiece_id").replaceChildren(...workpieces.map((w) => {
       const o = document.createElement("option");
@@ -360,7 +361,7 @@ async function init() {
       o.textContent = w.name;
       return o;
     }));
-    fillDefaults(await api("GET", "/api/sessions/defaults"));
+    fillDefaults(META.data.defaults);
   } catch (e) {
     showError(e.message);
   }

@@ -121,7 +121,10 @@ function previewSoon() {
 function upload() {
   showError("");
   const file = $("upload-file").files[0];
-  if (!file) { showError("Upload: choose a mesh file first (STL, OBJ, PLY or GLB)."); return; }
+  if (!file) {
+    showError(`Upload: choose a mesh file first (${META.data.upload.file_types.join(", ").toUpperCase()}).`);
+    return;
+  }
   const form = new FormData();
   form.append("file", file, file.name);
   const name = $("upload-name").value.trim();

@@ -126,8 +126,9 @@
     const exportUrl = (fmt) => `/api/programs/${encodeURIComponent(p.id)}/export?format=${fmt}`;
     // `download` with no value: the browser keeps the server's Content-Disposition file name.
     const link = (fmt, text) => el("a", { href: exportUrl(fmt), textContent: text, download: "", className: `dl-${fmt}` });
-    const mode = el("select", { className: "pb-mode", title: "joint: joint-space moves (MOVE); linear: straight lines (MOVES)" },
-      el("option", { value: "joint", textContent: "joint" }), el("option", { value: "linear", textContent: "linear" }));
+    const modes = META.data.playback_modes;
+    const mode = el("select", { className: "pb-mode", title: modes.map((m) => `${m.name}: ${m.summary}`).join("; ") },
+      ...modes.map((m) => el("option", { value: m.name, textContent: m.name, title: m.summary })));
     const play = el("button", { type: "button", className: "pb-play", textContent: "play back" });
     play.onclick = () => startPlayback(p, mode.value);
     const rename = el("button", { type: "button", className: "rename", textContent: "rename" });
@@ -141,7 +142,7 @@
       el("td", { className: "n", textContent: p.knot_count }),
       el("td", { className: "n", textContent: num(p.mse_mm2) }),
       el("td", { className: "n", textContent: num(p.std_mm) }),
-      el("td", { className: "dl" }, link("json", "JSON"), " ", link("csv", "CSV"), " ", link("vplus", "V+")),
+      el("td", { className: "dl" }, ...META.data.export_formats.flatMap((f, i) => [i ? " " : "", link(f.name, f.label)])),
       el("td", { className: "pb" }, mode, " ", play),
       el("td", { className: "act" }, rename, " ", del),
     );
@@ -236,7 +237,7 @@
     $("playback").hidden = false;
     $("pb-title").textContent = `“${p.name}”, ${mode} (session ${s.id.slice(0, 8)})`;
     $("pb-deviation").hidden = true;
-    $("pb-path-row").hidden = mode !== "linear";
+    $("pb-path-row").hidden = true;  // shown once the deviation says how far the path left the straight lines
     showPlayback(s);
     // The viewer switches to a session when it starts; the main panel follows it too when app.js
     // offers its hook (live state, then the played path's plots).
@@ -258,6 +259,7 @@
       $("pb-max").textContent = num(d.max_mm, 4);
       $("pb-rms").textContent = num(d.rms_mm, 4);
       $("pb-path").textContent = num(d.path_max_mm, 4);
+      $("pb-path-row").hidden = d.path_max_mm === undefined || d.path_max_mm === null;
     }
     if (s.state === "failed" || s.state === "stopped") say(`Playback ${s.state}${s.error ? ": " + s.error : ""}`, true);
   }
@@ -295,7 +297,8 @@
     watch.observe($("session-id"), { childList: true, characterData: true, subtree: true });
     seen = `${$("state").dataset.state}|${$("session-id").textContent}`;
     updateSave();
-    refresh().then(() => { document.body.dataset.programsReady = "1"; });
+    // the rows' playback modes and download formats come from GET /api/meta (static/meta.js)
+    META.ready.then(refresh).then(() => { document.body.dataset.programsReady = "1"; });
   }
 
   if (document.readyState === "loading") document.addEventListener("DOMContentLoaded", init);

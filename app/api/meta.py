@@ -37,6 +37,7 @@ class SensorPresetOut(Choice):
 
 
 class ExportFormatOut(Choice):
+    label: str = Field(description="the download link's text")
     extension: str = Field(description="file name extension of the download, without the dot")
     media_type: str
 
@@ -119,7 +120,7 @@ def meta(settings: SettingsDep) -> MetaOut:
                                         repeat_sigma_frac=p.repeat_sigma_frac) for p in SENSOR_PRESETS.values()],
         algorithms=[Choice(name=n, summary=s) for n, s in algorithm_summaries().items()],
         playback_modes=[Choice(name=n, summary=s) for n, s in PLAYBACK_MODES.items()],
-        export_formats=[ExportFormatOut(name=f.name, summary=f.summary, extension=f.extension, media_type=f.media_type)
+        export_formats=[ExportFormatOut(name=f.name, label=f.label, summary=f.summary, extension=f.extension, media_type=f.media_type)
                         for f in EXPORT_FORMATS.values()],
         ranges=ranges,
         defaults={**TeachConfig().to_dict(), "speed": SessionIn.model_fields["speed"].default},

@@ -13,9 +13,10 @@ from sim.exports.vplus.writer import FILE_EXTENSION as VPLUS_EXTENSION, to_vplus
 
 @dataclass(frozen=True)
 class ExportFormat:
-    """One download format: its name in ?format=, a one-line summary, file extension, media type and writer."""
+    """One download format: its name in ?format=, the page's link text, a one-line summary, file extension, media type and writer."""
 
     name: str
+    label: str
     summary: str
     extension: str
     media_type: str
@@ -27,13 +28,13 @@ class ExportFormat:
 EXPORT_FORMATS: dict[str, ExportFormat] = {
     f.name: f
     for f in (
-        ExportFormat("json", "the path document (import it again, or give it to contour-teach export)", "json",
+        ExportFormat("json", "JSON", "the path document (import it again, or give it to contour-teach export)", "json",
                      "application/json", lambda doc, name: to_json(doc)),
         # blank cells where an imported knot carries only the pose
-        ExportFormat("csv", "one row per knot: pose, joints, s, heights and error", "csv",
+        ExportFormat("csv", "CSV", "one row per knot: pose, joints, s, heights and error", "csv",
                      "text/csv; charset=utf-8", lambda doc, name: to_csv(doc)),
         # .v2: V+ program files on Adept controllers
-        ExportFormat("vplus", "a V+ program for the Adept controller", VPLUS_EXTENSION,
+        ExportFormat("vplus", "V+", "a V+ program for the Adept controller", VPLUS_EXTENSION,
                      "text/plain; charset=utf-8", lambda doc, name: to_vplus(doc, program=name)),
     )
 }
