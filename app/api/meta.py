@@ -40,6 +40,8 @@ class ExportFormatOut(Choice):
     label: str = Field(description="the download link's text")
     extension: str = Field(description="file name extension of the download, without the dot")
     media_type: str
+    label: str = Field(description="what the page's download menu calls it")
+    fits_path: bool = Field(description="path=fitted applies (lines and arcs instead of the taught staircase)")
 
 
 class UnitOut(Choice):
@@ -103,7 +105,7 @@ def _field_range(model: type[BaseModel], field: str, unit: str, prefix: str = ""
 
 def _up_axis_summary(axis: str) -> str:
     if axis == "auto":
-        return "auto (largest flat side down)"
+        return "largest flat side down"
     return f"{axis.upper().replace('-', '−')} up"
 
 
@@ -120,7 +122,8 @@ def meta(settings: SettingsDep) -> MetaOut:
                                         repeat_sigma_frac=p.repeat_sigma_frac) for p in SENSOR_PRESETS.values()],
         algorithms=[Choice(name=n, summary=s) for n, s in algorithm_summaries().items()],
         playback_modes=[Choice(name=n, summary=s) for n, s in PLAYBACK_MODES.items()],
-        export_formats=[ExportFormatOut(name=f.name, label=f.label, summary=f.summary, extension=f.extension, media_type=f.media_type)
+        export_formats=[ExportFormatOut(name=f.name, summary=f.summary, extension=f.extension, media_type=f.media_type,
+                                        label=f.label, fits_path=f.fits_path)
                         for f in EXPORT_FORMATS.values()],
         ranges=ranges,
         defaults={**TeachConfig().to_dict(), "speed": SessionIn.model_fields["speed"].default},

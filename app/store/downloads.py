@@ -1,4 +1,4 @@
-"""A stored program as a file: JSON, CSV or V+ text with its media type and a file name safe to hand a browser."""
+"""A stored program as a file in one of the export formats, with its media type and a file name safe to hand a browser."""
 
 from __future__ import annotations
 
@@ -8,36 +8,75 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
+from sim.config import ToolConfig
+from sim.exports.fitted import path_for_export
 from sim.exports.formats import to_csv, to_json
-from sim.exports.vplus.writer import FILE_EXTENSION as VPLUS_EXTENSION, to_vplus
+from sim.exports.part_frame import to_part_frame_csv
+from sim.exports.ros2 import to_joint_trajectory
+from sim.exports.urdf import to_urdf
+from sim.exports.vplus.locations import ToolOffset
+from sim.exports.vplus.writer import DEFAULT_APPROACH_PCT, DEFAULT_SPEED_MMPS, FILE_EXTENSION as VPLUS_EXTENSION, to_vplus
+
+
+@dataclass(frozen=True)
+class ExportOptions:
+    """How to write the path: as taught or fitted, and the V+ and ROS settings (None: the format's default)."""
+
+    path: str = "knots"
+    tol_mm: float | None = None
+    spacing_mm: float | None = None
+    tool: ToolOffset | None = None  # V+: a playback tool instead of the teaching tool
+    speed_mmps: float = DEFAULT_SPEED_MMPS
+    approach_pct: float = DEFAULT_APPROACH_PCT
+    speed_pct: float = 100.0  # ROS 2: the playback speed the timing is taken at
+
 
 @dataclass(frozen=True)
 class ExportFormat:
-    """One download format: its name in ?format=, the page's link text, a one-line summary, file extension, media type and writer."""
+    """One download format: its name in ?format=, a one-line summary, file extension, media type, the page's
+    label, whether path=fitted applies, and its writer."""
 
     name: str
     label: str
     summary: str
     extension: str
     media_type: str
-    write: Callable[[dict[str, Any], str], str]  # (path document, program name) -> file text
+    write: Callable[[dict[str, Any], str, ExportOptions], str]  # (path document, program name, options) -> text
+    label: str = ""
+    fits_path: bool = True
 
 
-# The one list of download formats (GET /api/programs/{id}/export, /api/meta and the page read it):
+def _tool_config(doc: dict[str, Any]) -> ToolConfig:
+    t = (doc.get("params") or {}).get("tool") or {}
+    return ToolConfig(**{k: t[k] for k in ("sdd_mm", "dx_mm", "sr_mm", "length_mm", "sensor_radius_mm") if k in t})
+
+
+# The one list of download formats (GET /api/programs/{id}/export, /api/meta, the CLI and the page read it):
 # add a format by appending an ExportFormat here.
 EXPORT_FORMATS: dict[str, ExportFormat] = {
     f.name: f
     for f in (
-        ExportFormat("json", "JSON", "the path document (import it again, or give it to contour-teach export)", "json",
-                     "application/json", lambda doc, name: to_json(doc)),
+        ExportFormat("json", "the path document (import it again, or give it to contour-teach export)", "json",
+                     "application/json", lambda doc, name, o: to_json(doc), "JSON"),
         # blank cells where an imported knot carries only the pose
-        ExportFormat("csv", "CSV", "one row per knot: pose, joints, s, heights and error", "csv",
-                     "text/csv; charset=utf-8", lambda doc, name: to_csv(doc)),
+        ExportFormat("csv", "one row per knot: pose, joints, s, heights and error (robot base frame)", "csv",
+                     "text/csv; charset=utf-8", lambda doc, name, o: to_csv(doc), "CSV"),
+        ExportFormat("part_csv", "the poses in the part's own frame (origin and axes in the header), for any robot",
+                     "part.csv", "text/csv; charset=utf-8", lambda doc, name, o: to_part_frame_csv(doc), "CSV, part frame"),
         # .v2: V+ program files on Adept controllers
-        ExportFormat("vplus", "V+", "a V+ program for the Adept controller", VPLUS_EXTENSION,
-                     "text/plain; charset=utf-8", lambda doc, name: to_vplus(doc, program=name)),
+        ExportFormat("vplus", "a V+ program the Cobra runs: TOOL, work frame, TRANS locations, SPEED, APPRO/MOVES/DEPART",
+                     VPLUS_EXTENSION, "text/plain; charset=utf-8",
+                     lambda doc, name, o: to_vplus(doc, name, tool=o.tool, speed_mmps=o.speed_mmps,
+                                                   approach_pct=o.approach_pct), "V+ (.v2)"),
+        ExportFormat("ros2", "a ROS 2 trajectory_msgs/JointTrajectory (YAML; rad, m; playback timing)",
+                     "joint_trajectory.yaml", "application/yaml",
+                     lambda doc, name, o: to_joint_trajectory(doc, o.speed_pct, comment=name), "ROS 2 trajectory"),
+        ExportFormat("urdf", "a URDF of the Cobra s600 with this program's smart tool (RViz, MoveIt)", "urdf",
+                     "application/xml", lambda doc, name, o: to_urdf(tool=_tool_config(doc), comment=name), "URDF",
+                     fits_path=False),
     )
 }
+
 
 @dataclass(frozen=True)
 class Download:
@@ -56,12 +95,15 @@ def safe_filename(name: str, extension: str, fallback: str = "program") -> str:
     return f"{stem}.{extension}"
 
 
-def render(doc: dict[str, Any], fmt: str, name: str) -> Download:
-    """The document in `fmt` (a key of EXPORT_FORMATS); ValueError names the formats for anything else."""
+def render(doc: dict[str, Any], fmt: str, name: str, options: ExportOptions = ExportOptions()) -> Download:
+    """The document in `fmt` (a key of EXPORT_FORMATS); ValueError names the formats, or says why the path cannot be fitted."""
     if fmt not in EXPORT_FORMATS:
         raise ValueError(f"format {fmt!r} is not one of {', '.join(EXPORT_FORMATS)}")
     export = EXPORT_FORMATS[fmt]
-    return Download(export.write(doc, name), export.media_type, safe_filename(name, export.extension))
+    fitted = export.fits_path and options.path == "fitted"
+    shaped = path_for_export(doc, options.path, options.tol_mm, options.spacing_mm) if export.fits_path else doc
+    stem = f"{name}_fitted" if fitted else name
+    return Download(export.write(shaped, name, options), export.media_type, safe_filename(stem, export.extension))
 
 
 def content_disposition(filename: str) -> str:
