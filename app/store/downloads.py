@@ -37,7 +37,6 @@ class ExportFormat:
     label, whether path=fitted applies, and its writer."""
 
     name: str
-    label: str
     summary: str
     extension: str
     media_type: str
