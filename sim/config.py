@@ -69,6 +69,17 @@ class Range:
     def bounds(self) -> tuple[float, float]:
         return (self.lo, self.hi)
 
+    def check(self, name: str, value: Any) -> float:
+        """`value` as a float inside the range, else ConfigError(name) saying the range and its unit."""
+        shown = repr(value)[:40]  # a form field may hold kilobytes of text
+        try:
+            v = float(value)
+        except (TypeError, ValueError):
+            raise ConfigError(name, f"{shown} is not a number; allowed range {self.lo:g} to {self.hi:g} {self.unit}") from None
+        if not math.isfinite(v) or not self.lo <= v <= self.hi:
+            raise ConfigError(name, f"{shown} is out of range; allowed range {self.lo:g} to {self.hi:g} {self.unit}")
+        return v
+
 
 # Every parameter range the engine checks, by the field name its ConfigError uses (the one list the
 # API's /api/meta and the page read; add a parameter's range here and validate it with _check_range).
@@ -286,10 +297,4 @@ def _sub(kind: type, data: dict[str, Any], prefix: str):
 
 
 def _check_range(name: str, value: Any) -> None:
-    lo, hi = RANGES[name].bounds
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise ConfigError(name, f"{value!r} is not a number; allowed range {lo:g} to {hi:g} {RANGES[name].unit}") from None
-    if not math.isfinite(v) or not lo <= v <= hi:
-        raise ConfigError(name, f"{value!r} is out of range; allowed range {lo:g} to {hi:g} {RANGES[name].unit}")
+    RANGES[name].check(name, value)

@@ -61,9 +61,9 @@ class PlaybackError(ContourTeachError, ValueError):
 class MeshError(ContourTeachError, ValueError):
     """A user mesh the engine refuses; `message` says what is wrong with it and how to fix it."""
 
-    def __init__(self, message: str):
-        super().__init__(message)
-        self.message = message
+    @property
+    def message(self) -> str:
+        return str(self)
 
 
 class MeshTooLarge(MeshError):

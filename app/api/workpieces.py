@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 from collections.abc import AsyncGenerator
 from pathlib import PurePosixPath
 from typing import Annotated, Any, Literal
@@ -165,17 +164,10 @@ async def _limited(request: Request, limit: int) -> AsyncGenerator[bytes, None]:
 
 
 def _number(form: dict[str, Any], field: str) -> float:
-    lo, hi = RANGES[f"placement.{field}"].bounds
     raw = form.get(field)
     if raw is None or (isinstance(raw, str) and not raw.strip()):
         return getattr(_PLACEMENT_DEFAULT, field)
-    try:
-        value = float(raw)
-    except (TypeError, ValueError):
-        raise ConfigError(field, f"{str(raw)[:40]!r} is not a number; give a number from {lo:g} to {hi:g}") from None
-    if not math.isfinite(value) or not lo <= value <= hi:
-        raise ConfigError(field, f"{str(raw)[:40]!r} is out of range; give a finite number from {lo:g} to {hi:g}")
-    return value
+    return RANGES[f"placement.{field}"].check(field, raw)  # named as the form names it
 
 
 def _file_type(form: dict[str, Any], upload: UploadFile) -> str:
