@@ -8,7 +8,8 @@ import json
 import sys
 from pathlib import Path
 
-from sim.config import ConfigError, PathConfig, ToolConfig, TeachConfig
+from sim.algorithms import ALGORITHMS, algorithm_summaries
+from sim.config import SENSOR_PRESETS, ConfigError, PathConfig, Placement, TeachConfig, ToolConfig
 from sim.metrics import PAPER_RESULT, knot_metrics
 from sim.parts.orientation import UP_AXIS_CHOICES
 from sim.parts.units import UNITS_TO_MM
@@ -45,11 +46,11 @@ def add_run_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--up-axis", default="z", choices=list(UP_AXIS_CHOICES),
                    help="axis of a mesh file that points up (default z; y for Y-up exports; auto lays the part "
                         "on its largest flat side)")
-    p.add_argument("--part-x-mm", type=float, default=400.0, help="part centre x on the table [mm] (default 400)")
-    p.add_argument("--part-y-mm", type=float, default=0.0, help="part centre y on the table [mm] (default 0)")
-    p.add_argument("--part-yaw-deg", type=float, default=0.0, help="part rotation about Z [deg] (default 0)")
+    add_placement_args(p)
     p.add_argument("--sr-mm", type=float, default=_T.sr_mm, help="sensor 1 sensing range [mm] (default 15)")
-    p.add_argument("--preset", default=_T.preset, choices=["ideal", "inductive"], help="sensor model (default ideal)")
+    p.add_argument("--preset", default=_T.preset, choices=list(SENSOR_PRESETS),
+                   help=("sensor model: " + "; ".join(f"{n}: {s.summary}" for n, s in SENSOR_PRESETS.items())
+                         + f" (default {_T.preset})").replace("%", "%%"))  # argparse formats help with %
     p.add_argument("--start-x-mm", type=float, default=None, help="contour start x [mm] (default: the part's)")
     p.add_argument("--start-y-mm", type=float, default=None, help="contour start y [mm] (default: the part's)")
     p.add_argument("--yaw-deg", type=float, default=None,
@@ -61,10 +62,18 @@ def add_run_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--approach-height-mm", type=float, default=None,
                    help="TCP height where the approach starts [mm] (default: part top + SR + 20)")
     p.add_argument("--max-steps", type=int, default=_P.max_steps, help="moves before giving up (default 400)")
-    p.add_argument("--algorithm", default="dual_sensor", choices=["dual_sensor", "edge_search"],
-                   help="dual_sensor: the paper's Table 1 (default); edge_search: beyond the paper, searches "
-                        "sensor 1's switching height at every station (about 4x the moves)")
+    p.add_argument("--algorithm", default=TeachConfig().algorithm, choices=list(ALGORITHMS),
+                   help="; ".join(f"{n}: {s}" for n, s in algorithm_summaries().items()).replace("%", "%%"))
     p.add_argument("--seed", type=int, default=0, help="random seed of the sensor noise (default 0)")
+
+
+def add_placement_args(p: argparse.ArgumentParser) -> None:
+    """--part-x-mm, --part-y-mm, --part-yaw-deg with the engine's Placement defaults."""
+    d = Placement()
+    p.add_argument("--part-x-mm", type=float, default=d.x_mm, help=f"part centre x on the table [mm] (default {d.x_mm:g})")
+    p.add_argument("--part-y-mm", type=float, default=d.y_mm, help=f"part centre y on the table [mm] (default {d.y_mm:g})")
+    p.add_argument("--part-yaw-deg", type=float, default=d.yaw_deg,
+                   help=f"part rotation about Z [deg] (default {d.yaw_deg:g})")
 
 
 def config_from_args(args: argparse.Namespace) -> TeachConfig:

@@ -7,6 +7,7 @@ import json
 import sys
 from pathlib import Path
 
+from app.cli.teach import add_placement_args
 from sim.config import ConfigError, Placement
 
 
@@ -80,9 +81,7 @@ def add_vplus_parser(subparsers: argparse._SubParsersAction) -> None:
     r.add_argument("file", type=Path, metavar="FILE.v2", help="the V+ program")
     r.add_argument("--workpiece", default=None, help="a built-in part to run over (semicircle, ramp, step, sine); "
                                                      "adds each location's height above it")
-    r.add_argument("--part-x-mm", type=float, default=400.0, help="part centre x on the table [mm] (default 400)")
-    r.add_argument("--part-y-mm", type=float, default=0.0, help="part centre y on the table [mm] (default 0)")
-    r.add_argument("--part-yaw-deg", type=float, default=0.0, help="part rotation about Z [deg] (default 0)")
+    add_placement_args(r)
     r.add_argument("--json", type=Path, default=None, help="write the report (every location, deviation, fault) here")
     r.add_argument("--quiet", action="store_true", help="no table; the exit status and errors only")
     r.set_defaults(func=_run)
