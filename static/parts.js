@@ -322,6 +322,7 @@ function initParts() {
   const wait = setInterval(() => {
     if (document.body.dataset.ready !== "1") return;
     clearInterval(wait);
+    // the unit and up-axis selects are filled by static/meta.js, before app.js marks the page ready
     loadParts().then(() => { document.body.dataset.parts = "1"; }).catch((e) => showError(e.message));
   }, 50);
 }

@@ -61,7 +61,9 @@ def add_run_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--step-mm", type=float, default=None, help="step length [mm] (default: SDD)")
     p.add_argument("--approach-height-mm", type=float, default=None,
                    help="TCP height where the approach starts [mm] (default: part top + SR + 20)")
-    p.add_argument("--max-steps", type=int, default=_P.max_steps, help="moves before giving up (default 400)")
+    p.add_argument("--max-moves", "--max-steps", dest="max_moves", type=int, default=None,
+                   help="moves before the run stops and keeps the knots it has (partial); default: scaled to the "
+                        "contour's length, the step and the algorithm (--max-steps is its old name)")
     p.add_argument("--algorithm", default=TeachConfig().algorithm, choices=list(ALGORITHMS),
                    help="; ".join(f"{n}: {s}" for n, s in algorithm_summaries().items()).replace("%", "%%"))
     p.add_argument("--seed", type=int, default=0, help="random seed of the sensor noise (default 0)")
@@ -88,7 +90,7 @@ def config_from_args(args: argparse.Namespace) -> TeachConfig:
         "tool": {"sdd_mm": args.sdd_mm, "dx_mm": args.dx_mm, "sr_mm": args.sr_mm, "preset": args.preset},
         "path": {"start_mm": start, "yaw_deg": args.yaw_deg, "length_mm": args.length_mm or _P.length_mm,
                  "margin_mm": args.margin_mm, "step_mm": args.step_mm,
-                 "approach_height_mm": args.approach_height_mm, "max_steps": args.max_steps},
+                 "approach_height_mm": args.approach_height_mm, "max_moves": args.max_moves},
         "algorithm": args.algorithm, "seed": args.seed,
     })
 
