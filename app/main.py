@@ -21,6 +21,7 @@ from app.studies.jobs import StudyJobs
 from app.sessions.manager import SessionManager
 from app.settings import Settings
 from app.store.database import Store
+from app.parts.catalogue import PartCatalogue
 from app.parts.library import WorkpieceLibrary
 from sim.config import TeachConfig
 from sim.parts.workpieces import builtin_workpieces
@@ -70,22 +71,21 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         first_admin(cfg, app.state.accounts)
         refuse_open_without_accounts(cfg, app.state.accounts)
         app.state.login_limiter = RateLimiter(cfg.login_attempts_per_minute, window_s=60.0)
-        app.state.workpieces = _catalogue()
-        # Uploaded parts survive restarts: rebuilt from <data_dir>/workpieces before the first request.
+        # Uploaded parts survive restarts: listed from <data_dir>/workpieces, their meshes read when used.
         app.state.library = WorkpieceLibrary(cfg.data_dir)
-        app.state.workpieces.update(app.state.library.load_all())
+        app.state.library.load_records()
+        app.state.workpieces = PartCatalogue(_catalogue(), app.state.library, cache_faces=cfg.part_cache_faces)
         app.state.defaults = _as_dict(TeachConfig.from_dict({}))
-        viewer = Viewer(port=cfg.viser_port)
-        app.state.viewer = viewer
         # A first visitor sees the arm at home over the paper's part, not an empty scene.
-        viewer.preview(app.state.workpieces["semicircle"])
+        viewer = Viewer(default_workpiece=app.state.workpieces["semicircle"], port=cfg.viser_port)
+        app.state.viewer = viewer
         app.state.sessions = SessionManager(
             max_sessions=cfg.max_sessions,
             keep_finished=cfg.keep_finished_sessions,
-            workpiece_ids=list(app.state.workpieces),
+            workpiece_ids=list(app.state.workpieces.builtins),
             frame_sink=viewer.push_frame,
             frame_hz=cfg.viewer_hz,
-            on_start=viewer.show,
+            on_start=viewer.on_start,
             workpiece_lookup=app.state.workpieces.get,  # the live catalogue: uploads appear and go
         )
         app.state.studies = StudyJobs(

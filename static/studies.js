@@ -151,8 +151,8 @@
     try {
       const parts = await api("GET", "/api/workpieces");
       parts.forEach((w, i) => checkbox("study-parts", w.id, w.name, i < 2));
-      const algorithms = ["dual_sensor", "edge_search"];
-      algorithms.forEach((a) => checkbox("study-algorithms", a, a, true));
+      // every registered algorithm, from GET /api/meta (static/meta.js)
+      (await META.ready).algorithms.forEach((a) => checkbox("study-algorithms", a.name, a.name, true));
       const metrics = ["mse_mm2", "std_mm", "max_abs_mm", "rms_mm", "coverage"];
       $("study-metric").replaceChildren(...metrics.map((m) => el("option", { value: m, textContent: m })));
       showSize();
