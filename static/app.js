@@ -110,6 +110,7 @@ function buildRequest() {
   put(body, "speed", numberField("speed", "Speed"));
   put(body, "seed", numberField("seed", "Seed"));
   body.algorithm = $("algorithm").value;
+  put(body.path, "chord_tol_mm", numberField("chord_tol_mm", "Chord tolerance"));
   return body;
 }
 
@@ -122,9 +123,24 @@ function fillDefaults(defaults) {
   $("length_mm").value = p.length_mm ?? "";
   $("margin_mm").value = p.margin_mm ?? "";
   $("seed").value = defaults.seed ?? 0;
+  $("chord_tol_mm").value = p.chord_tol_mm ?? "";
   if (defaults.algorithm) $("algorithm").value = defaults.algorithm;
   if (defaults.workpiece_id) $("workpiece_id").value = defaults.workpiece_id;
   updatePlaceholders();
+  showAlgorithmSummary();
+}
+
+let algorithmSummaries = {};
+
+// One line under the menu says what the chosen algorithm does (the engine's own summary of it).
+function showAlgorithmSummary() {
+  $("algorithm-summary").textContent = algorithmSummaries[$("algorithm").value] || "";
+}
+
+function fillAlgorithms(list) {
+  algorithmSummaries = Object.fromEntries(list.map((a) => [a.name, a.summary]));
+  for (const o of $("algorithm").options) o.title = algorithmSummaries[o.value] || "";
+  showAlgorithmSummary();
 }
 
 function updatePlaceholders() {
@@ -236,6 +252,9 @@ function renderResults(d) {
   $("follow-span").textContent = fmt(f.span_mm, 1);
   $("metric-measured-n").textContent = m.measured_n ?? "—";
   $("metric-measured-rms").textContent = fmt(m.measured_rms_mm, 3);
+  $("metric-measured-max").textContent = fmt(m.measured_max_abs_mm, 3);
+  $("metric-chord-max").textContent = fmt(m.chord_max_mm, 3);
+  $("metric-coverage").textContent = fmt(m.coverage, 3);
 }
 
 // --- live plots --------------------------------------------------------------------------------
@@ -442,6 +461,7 @@ async function init() {
   $("btn-resume").onclick = control("resume");
   $("btn-stop").onclick = control("stop");
   $("workpiece_id").onchange = updatePlaceholders;
+  $("algorithm").onchange = showAlgorithmSummary;
   updateButtons();
   try {
     await loadMeta();  // static/meta.js: selects, ranges and defaults from GET /api/meta
@@ -452,6 +472,7 @@ async function init() {
       o.textContent = w.name;
       return o;
     }));
+    fillAlgorithms(META.data.algorithms);  // the one-line summaries under the select
     fillDefaults(META.data.defaults);
   } catch (e) {
     showError(e.message);

@@ -66,6 +66,12 @@ def add_run_arguments(p: argparse.ArgumentParser) -> None:
                         "contour's length, the step and the algorithm (--max-steps is its old name)")
     p.add_argument("--algorithm", default=TeachConfig().algorithm, choices=list(ALGORITHMS),
                    help="; ".join(f"{n}: {s}" for n, s in algorithm_summaries().items()).replace("%", "%%"))
+    p.add_argument("--chord-tol-mm", type=float, default=_P.chord_tol_mm,
+                   help="adaptive_search: how far the polyline through the knots may leave the contour [mm] "
+                        "(default 0.1)")
+    p.add_argument("--search-tol-mm", type=float, default=_P.search_tol_mm,
+                   help="the bracket a vertical search narrows sensor 1's switching height to; a knot is "
+                        "measured when bracketed this finely [mm] (default 0.05)")
     p.add_argument("--seed", type=int, default=0, help="random seed of the sensor noise (default 0)")
 
 
@@ -90,7 +96,8 @@ def config_from_args(args: argparse.Namespace) -> TeachConfig:
         "tool": {"sdd_mm": args.sdd_mm, "dx_mm": args.dx_mm, "sr_mm": args.sr_mm, "preset": args.preset},
         "path": {"start_mm": start, "yaw_deg": args.yaw_deg, "length_mm": args.length_mm or _P.length_mm,
                  "margin_mm": args.margin_mm, "step_mm": args.step_mm,
-                 "approach_height_mm": args.approach_height_mm, "max_moves": args.max_moves},
+                 "approach_height_mm": args.approach_height_mm, "max_moves": args.max_moves,
+                 "chord_tol_mm": args.chord_tol_mm, "search_tol_mm": args.search_tol_mm},
         "algorithm": args.algorithm, "seed": args.seed,
     })
 
