@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
+from app.cli.teach import add_placement_args
 from sim.config import ConfigError, Placement
 
 
@@ -100,9 +101,7 @@ def add_vplus_parser(subparsers: argparse._SubParsersAction) -> None:
     r.add_argument("file", type=Path, metavar="FILE.v2", help="the V+ program")
     r.add_argument("--workpiece", default=None, help="a built-in part to run over (semicircle, ramp, step, sine); "
                                                      "adds each location's height above it")
-    r.add_argument("--part-x-mm", type=float, default=400.0, help="part centre x on the table [mm] (default 400)")
-    r.add_argument("--part-y-mm", type=float, default=0.0, help="part centre y on the table [mm] (default 0)")
-    r.add_argument("--part-yaw-deg", type=float, default=0.0, help="part rotation about Z [deg] (default 0)")
+    add_placement_args(r)
     r.add_argument("--taught", type=Path, default=None, metavar="PATH.json",
                    help="the path document the program came from: also report each taught knot's distance "
                         "from the path run (for a fitted program, its deviation from the knots)")
