@@ -260,8 +260,9 @@ class PathDocument:
             raise DocumentError(f"knots: {len(knots)} knots; at most {max_knots} are accepted")
         typed = [Knot.from_dict(k, f"knots[{i}]") for i, k in enumerate(knots)]
         for part in ("params", "workpiece", "metrics"):
-            if part in data and not isinstance(data[part], dict):
-                raise DocumentError(f"{part}: must be an object (or left out)")
+            # null is what to_dict writes for an absent part: every document it writes must read back
+            if data.get(part) is not None and not isinstance(data[part], dict):
+                raise DocumentError(f"{part}: must be an object (or null, or left out)")
         if data.get("fault") is not None and not isinstance(data["fault"], dict):
             raise DocumentError("fault: must be an object {\"kind\", \"message\"} (or null)")
         params = data.get("params")

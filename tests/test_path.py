@@ -28,6 +28,22 @@ def test_document_round_trips_through_the_types(session):
     assert typed.knots[3] == session.knots[3]
 
 
+def test_every_document_to_dict_writes_reads_back():
+    """to_dict writes null for the parts a document lacks (params, workpiece, metrics, fault, ...):
+    from_dict takes them, and the second to_dict is the first."""
+    for doc in (PathDocument(knots=[Knot(x_mm=380.0, y_mm=0.0, z_mm=60.0, yaw_deg=0.0)]),
+                PathDocument(knots=[Knot(i=0, x_mm=1.0, y_mm=2.0, z_mm=3.0, yaw_deg=4.0, joints=[1.0, 2.0, 3.0, 4.0],
+                                         commanded=Pose(1.0, 2.0, 3.0, 4.0))],
+                             workpiece={"id": "semicircle"}, partial=True,
+                             fault={"kind": "unreachable", "message": "m"})):
+        data = json.loads(json.dumps(doc.to_dict()))
+        assert data["params"] is None and data["metrics"] is None
+        again = PathDocument.from_dict(data)
+        assert again == doc and again.to_dict() == data
+    with pytest.raises(DocumentError, match="metrics: must be an object"):
+        PathDocument.from_dict({**data, "metrics": [1]})
+
+
 def test_old_documents_still_import():
     """A version-1 document from before the types: no `partial`, knots with the pose only, an extra key."""
     old = {"format": "contour-teach/path@1", "fit": {"tol_mm": 0.2},

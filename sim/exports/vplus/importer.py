@@ -61,6 +61,4 @@ def document_from_vplus(text: str, workpiece: dict[str, Any] | None = None, tool
         previous = (x, y, z)
         knots.append(Knot(i=i, s_mm=s_mm, x_mm=x, y_mm=y, z_mm=z, yaw_deg=yaw, joints=[float(v) for v in r.joints],
                           t_s=r.t_s))
-    doc = PathDocument(knots=knots, workpiece=workpiece).to_dict()
-    # to_dict writes null params/workpiece/metrics, which PathDocument.from_dict refuses: leave them out.
-    return ImportedProgram(program.name, {k: v for k, v in doc.items() if v is not None})
+    return ImportedProgram(program.name, PathDocument(knots=knots, workpiece=workpiece).to_dict())
