@@ -117,6 +117,11 @@ class Knot:
         return cls(**values)
 
 
+def knots_of(doc: dict[str, Any]) -> list[Knot]:
+    """A path document's knots (JSON-like) as `Knot`s, each checked (DocumentError names the one that is not)."""
+    return [Knot.from_dict(k, f"knots[{i}]") for i, k in enumerate(doc["knots"])]
+
+
 def _lay_out_knot() -> tuple[str, ...]:
     # The document has always written `i` and `s_mm` first, then the pose: keep that order for people reading it.
     names = [f.name for f in dataclasses.fields(Knot)]
@@ -258,7 +263,7 @@ class PathDocument:
                                 f"and {POSE_FIELDS[-1]}")
         if max_knots is not None and len(knots) > max_knots:
             raise DocumentError(f"knots: {len(knots)} knots; at most {max_knots} are accepted")
-        typed = [Knot.from_dict(k, f"knots[{i}]") for i, k in enumerate(knots)]
+        typed = knots_of(data)
         for part in ("params", "workpiece", "metrics"):
             # null is what to_dict writes for an absent part: every document it writes must read back
             if data.get(part) is not None and not isinstance(data[part], dict):

@@ -368,9 +368,21 @@ def test_cli_export_from_a_file_and_a_stored_program(tmp_path, capsys):
     assert "no program" in capsys.readouterr().err
 
 
+def test_the_nulls_to_dict_writes_import_and_export_in_every_format(client):
+    """PathDocument.to_dict writes null for an absent params, workpiece or metrics: such a document imports,
+    and every download of it is made."""
+    from app.store.downloads import EXPORT_FORMATS
+
+    pid = client.post("/api/programs/import", json={**minimal_doc(), "params": None, "workpiece": None,
+                                                    "metrics": None, "fault": None}).json()["id"]
+    for fmt in EXPORT_FORMATS:
+        r = client.get(f"/api/programs/{pid}/export?format={fmt}")
+        assert r.status_code == 200 and r.content, (fmt, r.text)
+
+
 @pytest.mark.parametrize("change, words", [
-    ({"workpiece": None}, "workpiece"),
-    ({"params": None}, "params"),
+    ({"workpiece": []}, "workpiece"),
+    ({"params": 3}, "params"),
     ({"params": {"tool": None}}, "params.tool"),
     ({"knots": [{"x_mm": 380.0, "y_mm": 0.0, "z_mm": 1e308, "yaw_deg": 0.0}]}, "z_mm"),
     ({"knots": [{"x_mm": 5000.0, "y_mm": 0.0, "z_mm": 60.0, "yaw_deg": 0.0}]}, "x_mm"),

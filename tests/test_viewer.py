@@ -114,9 +114,10 @@ def test_side_view_runs_the_path_across_the_picture():
 
 
 def test_unmeasured_knots_are_drawn_apart():
-    colors = knot_colors([{"measured": True}, {}, {"measured": False}])
+    pose = {"x_mm": 380.0, "y_mm": 0.0, "z_mm": 60.0, "yaw_deg": 0.0}  # every session knot has its pose
+    colors = knot_colors([{**pose, "measured": True}, pose, {**pose, "measured": False}])
     assert (colors[0] == colors[1]).all() and not (colors[0] == colors[2]).all()
-    table1 = knot_colors([{"measured": False}, {"measured": False}])  # measures none: drawn as the paper's
+    table1 = knot_colors([{**pose, "measured": False}] * 2)  # measures none: drawn as the paper's
     assert (table1 == colors[0]).all()
 
 

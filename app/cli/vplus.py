@@ -44,9 +44,10 @@ def _run(args: argparse.Namespace) -> int:
     taught = None
     if args.taught is not None:
         from app.store.documents import DocumentError, parse_document
+        from sim.path import knots_of
 
         try:
-            taught = parse_document(args.taught.read_bytes())["knots"]
+            taught = knots_of(parse_document(args.taught.read_bytes()))
         except (OSError, DocumentError) as exc:
             return _fail(f"--taught {args.taught}: {exc}")
     if args.json is not None:

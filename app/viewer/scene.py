@@ -179,8 +179,9 @@ def knot_colors(knots: list[dict]) -> np.ndarray:
     """(n, 3) RGB per knot: where a search did not find sensor 1's switching height (`measured: false`
     in a run that measured others) the knot is drawn apart, as the page's plots ring it. Table 1
     measures none by that rule, so a run without a single measured knot is drawn as the paper's."""
-    any_measured = any(k.get("measured") is True for k in knots)
-    apart = np.array([any_measured and k.get("measured") is False for k in knots], dtype=bool).reshape(-1)
+    typed = [Knot.from_dict(k) for k in knots]
+    any_measured = any(k.measured is True for k in typed)
+    apart = np.array([any_measured and k.measured is False for k in typed], dtype=bool).reshape(-1)
     return np.where(apart[:, None], np.array(_UNMEASURED_COLOR, np.uint8), np.array(_KNOT_COLOR, np.uint8))
 
 

@@ -23,6 +23,7 @@ from sim.config import COBRA_S600, ToolConfig
 from sim.errors import UnreachableError
 from sim.exports.frames import work_frame
 from sim.kinematics import ik
+from sim.path import knots_of
 
 PATH_KINDS = ("knots", "fitted")
 # The staircase zigzags by one SDD about the contour: a tolerance of half an SDD smooths it, tighter follows it.
@@ -161,10 +162,10 @@ def fitted_document(doc: dict[str, Any], tol_mm: float | None = None, spacing_mm
     """The document with its knots replaced by the fitted, resampled path; `export_path` says how, with the
     deviation from the taught knots and the ripple before and after. Knots keep the pose and the joints.
     tol_mm None: default_tol_mm; spacing_mm None: the taught step; min_radius_mm None: 3 steps."""
-    knots = doc["knots"]
+    knots = knots_of(doc)
     tol_mm = default_tol_mm(doc) if tol_mm is None else float(tol_mm)
     frame = work_frame(doc)
-    local = np.array([frame.to_local(float(k["x_mm"]), float(k["y_mm"]), float(k["z_mm"]), float(k["yaw_deg"]))
+    local = np.array([frame.to_local(float(k.x_mm), float(k.y_mm), float(k.z_mm), float(k.yaw_deg))
                       for k in knots])
     order = np.argsort(local[:, 0], kind="stable")
     local = local[order]
@@ -186,8 +187,8 @@ def fitted_document(doc: dict[str, Any], tol_mm: float | None = None, spacing_mm
     lateral, yaw_local = float(np.mean(local[:, 1])), float(np.mean(local[:, 3]))
     dev = np.array([_distance_to_polyline(cs, cz, a, b) for a, b in zip(s, z)])
     tool_mm = float(((doc.get("params") or {}).get("tool") or {}).get("length_mm", ToolConfig().length_mm))
-    joints0 = knots[0].get("joints")
-    elbow = (1 if joints0[1] >= 0 else -1) if isinstance(joints0, list) and len(joints0) == 4 else None
+    joints0 = knots[0].joints
+    elbow = None if joints0 is None else (1 if joints0[1] >= 0 else -1)
     out_knots: list[dict[str, Any]] = []
     q = None if elbow is None else np.array(joints0, dtype=float)
     for i, (si, zi) in enumerate(zip(rs, rz)):

@@ -13,6 +13,7 @@ from typing import Any
 
 import numpy as np
 
+from sim.path import Knot
 from sim.transforms import rot_z, trans
 
 
@@ -62,12 +63,12 @@ def work_frame(doc: dict[str, Any]) -> PlanarFrame:
     if start is not None and yaw is not None:
         return PlanarFrame(start[0], start[1], yaw, "the taught line (start and direction)")
     knots = doc["knots"]
-    first, last = knots[0], knots[-1]
+    first, last = Knot.from_dict(knots[0], "knots[0]"), Knot.from_dict(knots[-1], f"knots[{len(knots) - 1}]")
     if start is None:
-        start = (float(first["x_mm"]), float(first["y_mm"]))
+        start = (float(first.x_mm), float(first.y_mm))
     if yaw is None:
-        dx, dy = float(last["x_mm"]) - start[0], float(last["y_mm"]) - start[1]
-        yaw = math.degrees(math.atan2(dy, dx)) if math.hypot(dx, dy) > 1e-6 else float(first["yaw_deg"])
+        dx, dy = float(last.x_mm) - start[0], float(last.y_mm) - start[1]
+        yaw = math.degrees(math.atan2(dy, dx)) if math.hypot(dx, dy) > 1e-6 else float(first.yaw_deg)
     return PlanarFrame(start[0], start[1], yaw, "the knots (the document names no taught line)")
 
 

@@ -14,6 +14,7 @@ import math
 from typing import Any
 
 from sim.exports.frames import part_frame
+from sim.path import knots_of
 
 FILE_EXTENSION = "csv"
 COLUMNS = ("i", "x_mm", "y_mm", "z_mm", "yaw_deg")
@@ -38,7 +39,7 @@ def to_part_frame_csv(doc: dict[str, Any]) -> str:
     out.write("# poses: the TCP; x_mm y_mm z_mm in the part frame, yaw_deg about its z from its x axis\n")
     w = csv.writer(out, lineterminator="\n")
     w.writerow(COLUMNS)
-    for i, k in enumerate(doc["knots"]):
-        x, y, z, yaw = frame.to_local(float(k["x_mm"]), float(k["y_mm"]), float(k["z_mm"]), float(k["yaw_deg"]))
-        w.writerow([k.get("i", i) if isinstance(k.get("i"), int) else i, _n(x), _n(y), _n(z), _n(yaw)])
+    for i, k in enumerate(knots_of(doc)):
+        x, y, z, yaw = frame.to_local(float(k.x_mm), float(k.y_mm), float(k.z_mm), float(k.yaw_deg))
+        w.writerow([k.i if k.i is not None else i, _n(x), _n(y), _n(z), _n(yaw)])
     return out.getvalue()

@@ -16,6 +16,7 @@ import numpy as np
 from sim.config import COBRA_S600, ToolConfig
 from sim.kinematics import ik
 from sim.motion import move_duration_s
+from sim.path import Knot, knots_of
 from sim.playback import APPRO_MM
 from sim.robot import HOME_Q, JOINTS, joints_from_qpos, qpos_from_joints
 
@@ -28,12 +29,11 @@ def knot_joints(doc: dict[str, Any]) -> list[np.ndarray]:
     tool_mm = float(((doc.get("params") or {}).get("tool") or {}).get("length_mm", ToolConfig().length_mm))
     q = np.array(HOME_Q, dtype=float)
     out = []
-    for k in doc["knots"]:
-        joints = k.get("joints")
-        if isinstance(joints, list) and len(joints) == 4:
-            q = np.array(joints, dtype=float)
+    for k in knots_of(doc):
+        if k.joints is not None:  # Knot.from_dict has checked it holds four numbers
+            q = np.array(k.joints, dtype=float)
         else:
-            q = ik(np.array([k["x_mm"], k["y_mm"], k["z_mm"] + tool_mm, k["yaw_deg"]]), q, COBRA_S600)
+            q = ik(np.array([k.x_mm, k.y_mm, k.z_mm + tool_mm, k.yaw_deg]), q, COBRA_S600)
         out.append(q)
     return out
 
@@ -42,8 +42,8 @@ def playback_times_s(doc: dict[str, Any], joints: list[np.ndarray], speed_pct: f
     """When joint-mode playback reaches each knot [s] (cubic segments; settling left out)."""
     frac = float(speed_pct) / 100.0
     tool_mm = float(((doc.get("params") or {}).get("tool") or {}).get("length_mm", ToolConfig().length_mm))
-    k0 = doc["knots"][0]
-    above = ik(np.array([k0["x_mm"], k0["y_mm"], k0["z_mm"] + tool_mm + APPRO_MM, k0["yaw_deg"]]),
+    k0 = Knot.from_dict(doc["knots"][0], "knots[0]")
+    above = ik(np.array([k0.x_mm, k0.y_mm, k0.z_mm + tool_mm + APPRO_MM, k0.yaw_deg]),
                np.array(HOME_Q, dtype=float), COBRA_S600)
     t = move_duration_s(qpos_from_joints(above) - qpos_from_joints(np.array(HOME_Q)), profile="cubic", speed_frac=frac)
     previous = above

@@ -28,6 +28,7 @@ from sim.exports.vplus.parser import (Assign, Binary, Break, Compose, Config, De
                                       Num, Program, SetLoc, Speed, Statement, Tool, Trans, Unary, Var)
 from sim.kinematics import fk, ik, limit_violation, wrap_deg
 from sim.motion import PROFILE_PEAKS, move_duration_s
+from sim.path import Knot
 from sim.robot import qpos_from_joints
 from sim.transforms import trans
 
@@ -123,7 +124,7 @@ class RunReport:
         return {"n": int(d.size), "max_mm": float(d.max()), "rms_mm": float(math.sqrt(float(np.mean(d ** 2)))),
                 "j3_min_mm": float(min(j3)), "j3_max_mm": float(max(j3))}
 
-    def from_knots(self, knots: list[dict[str, Any]]) -> dict[str, float] | None:
+    def from_knots(self, knots: list[Knot]) -> dict[str, float] | None:
         """Each taught knot's distance from the path the arm took (the polyline through the MOVE/MOVES rest
         poses) [mm]: the deviation of what ran from what was taught, fitted or not."""
         pts = np.array([r.reached_pose[:3] for r in self.reached if r.verb in ("MOVE", "MOVES")])
@@ -132,7 +133,7 @@ class RunReport:
         a, ab = pts[:-1], np.diff(pts, axis=0)
         d = []
         for k in knots:
-            q = np.array([k["x_mm"], k["y_mm"], k["z_mm"]], dtype=float)
+            q = np.array([k.x_mm, k.y_mm, k.z_mm], dtype=float)
             if len(pts) == 1:
                 d.append(float(np.linalg.norm(q - pts[0])))
                 continue

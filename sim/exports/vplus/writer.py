@@ -19,6 +19,7 @@ from typing import Any
 
 from sim.exports.frames import work_frame
 from sim.exports.vplus.locations import ToolOffset, roll_of
+from sim.path import Knot, knots_of
 
 FILE_EXTENSION = "v2"
 FRAME_NAME = "part.frame"
@@ -51,10 +52,10 @@ def _trans(x: float, y: float, z: float, yaw: float, pitch: float, roll: float) 
     return f"TRANS({fixed(x)}, {fixed(y)}, {fixed(z)}, {fixed(yaw)}, {fixed(pitch)}, {fixed(roll)})"
 
 
-def _elbow(knots: list[dict[str, Any]]) -> str | None:
+def _elbow(knots: list[Knot]) -> str | None:
     """RIGHTY or LEFTY from the taught joints (J2's sign), None when the knots carry no joints."""
-    joints = knots[0].get("joints")
-    if not (isinstance(joints, list) and len(joints) == 4):
+    joints = knots[0].joints
+    if joints is None:
         return None
     return "RIGHTY" if float(joints[1]) >= 0 else "LEFTY"
 
@@ -98,7 +99,7 @@ def to_vplus(doc: dict[str, Any], program: str = "contour", *, tool: ToolOffset 
              speed_mmps: float = DEFAULT_SPEED_MMPS, approach_pct: float = DEFAULT_APPROACH_PCT,
              appro_mm: float = DEFAULT_APPRO_MM, written: dt.datetime | None = None) -> str:
     """The V+ program text (see the module docstring); `tool` None = the teaching tool of the document."""
-    knots = doc["knots"]
+    knots = knots_of(doc)
     n = len(knots)
     if n == 0:
         raise ValueError("a V+ program needs at least one knot")
@@ -118,7 +119,7 @@ def to_vplus(doc: dict[str, Any], program: str = "contour", *, tool: ToolOffset 
         f"    SET {FRAME_NAME} = {_trans(frame.x_mm, frame.y_mm, 0, frame.yaw_deg, 0, 0)}",
     ]
     for idx, k in enumerate(knots):
-        x, y, z, yaw = frame.to_local(float(k["x_mm"]), float(k["y_mm"]), float(k["z_mm"]), float(k["yaw_deg"]))
+        x, y, z, yaw = frame.to_local(float(k.x_mm), float(k.y_mm), float(k.z_mm), float(k.yaw_deg))
         lines.append(f"    SET {kp}[{idx}] = {_trans(x, y, z, 0, 180, roll_of(yaw))}")
     elbow = _elbow(knots)
     if elbow is not None:
