@@ -464,6 +464,7 @@ async function init() {
   $("algorithm").onchange = showAlgorithmSummary;
   updateButtons();
   try {
+    await loadMeta();  // static/meta.js: selects, ranges and defaults from GET /api/meta
     workpieces = await api("GET", "/api/workpieces");
     $("workpiece_id").replaceChildren(...workpieces.map((w) => {
       const o = document.createElement("option");
@@ -471,8 +472,8 @@ async function init() {
       o.textContent = w.name;
       return o;
     }));
-    fillAlgorithms((await api("GET", "/api/meta")).algorithms);
-    fillDefaults(await api("GET", "/api/sessions/defaults"));
+    fillAlgorithms(META.data.algorithms);  // the one-line summaries under the select
+    fillDefaults(META.data.defaults);
   } catch (e) {
     showError(e.message);
   }

@@ -134,8 +134,9 @@
     // One menu of every export format the server lists (GET /api/meta), as taught and fitted.
     const menu = el("details", { className: "dl-menu" }, el("summary", { textContent: "download" }),
       el("div", { className: "dl-items" }, ...formats.flatMap((f) => (f.fits_path ? [link(f, false), link(f, true)] : [link(f, false)]))));
-    const mode = el("select", { className: "pb-mode", title: "joint: joint-space moves (MOVE); linear: straight lines (MOVES)" },
-      el("option", { value: "joint", textContent: "joint" }), el("option", { value: "linear", textContent: "linear" }));
+    const modes = META.data.playback_modes;
+    const mode = el("select", { className: "pb-mode", title: modes.map((m) => `${m.name}: ${m.summary}`).join("; ") },
+      ...modes.map((m) => el("option", { value: m.name, textContent: m.name, title: m.summary })));
     const play = el("button", { type: "button", className: "pb-play", textContent: "play back" });
     play.onclick = () => startPlayback(p, mode.value);
     const rename = el("button", { type: "button", className: "rename", textContent: "rename" });
@@ -246,7 +247,7 @@
     $("playback").hidden = false;
     $("pb-title").textContent = `“${p.name}”, ${mode} (session ${s.id.slice(0, 8)})`;
     $("pb-deviation").hidden = true;
-    $("pb-path-row").hidden = mode !== "linear";
+    $("pb-path-row").hidden = true;  // shown once the deviation says how far the path left the straight lines
     showPlayback(s);
     // The viewer switches to a session when it starts; the main panel follows it too when app.js
     // offers its hook (live state, then the played path's plots).
@@ -268,6 +269,7 @@
       $("pb-max").textContent = num(d.max_mm, 4);
       $("pb-rms").textContent = num(d.rms_mm, 4);
       $("pb-path").textContent = num(d.path_max_mm, 4);
+      $("pb-path-row").hidden = d.path_max_mm === undefined || d.path_max_mm === null;
     }
     if (s.state === "failed" || s.state === "stopped") say(`Playback ${s.state}${s.error ? ": " + s.error : ""}`, true);
   }
@@ -305,8 +307,9 @@
     watch.observe($("session-id"), { childList: true, characterData: true, subtree: true });
     seen = `${$("state").dataset.state}|${$("session-id").textContent}`;
     updateSave();
-    api("GET", "/api/meta")
-      .then((m) => { formats = m.export_formats; }, fail("Export formats"))
+    // the rows' download formats and playback modes come from GET /api/meta (static/meta.js)
+    META.ready
+      .then((m) => { formats = m.export_formats; })
       .then(refresh)
       .then(() => { document.body.dataset.programsReady = "1"; });
   }

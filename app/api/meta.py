@@ -37,6 +37,7 @@ class SensorPresetOut(Choice):
 
 
 class ExportFormatOut(Choice):
+    label: str = Field(description="the download link's text")
     extension: str = Field(description="file name extension of the download, without the dot")
     media_type: str
     label: str = Field(description="what the page's download menu calls it")
@@ -104,7 +105,7 @@ def _field_range(model: type[BaseModel], field: str, unit: str, prefix: str = ""
 
 def _up_axis_summary(axis: str) -> str:
     if axis == "auto":
-        return "auto (largest flat side down)"
+        return "largest flat side down"
     return f"{axis.upper().replace('-', '−')} up"
 
 
