@@ -24,6 +24,11 @@ RUN make setup && useradd --create-home --uid 1000 teach && mkdir -p /data && ch
 ENV CONTOUR_TEACH_HOST=0.0.0.0 \
     CONTOUR_TEACH_PORT=8000 \
     CONTOUR_TEACH_DATA_DIR=/data
+# Bound to 0.0.0.0, the app requires accounts and refuses to start without one. The first admin:
+#   docker run -e CONTOUR_TEACH_ADMIN_USER=admin -e CONTOUR_TEACH_ADMIN_PASSWORD='a long secret' ...
+# (read once, while no account exists), or before the first start:
+#   docker run --rm -i -v ct-data:/data contour-teach /app/.venv/bin/contour-teach user add admin --role admin --data-dir /data
+# Name the host you reach it by in CONTOUR_TEACH_ALLOWED_HOSTS (IP addresses pass as they are).
 VOLUME ["/data"]
 EXPOSE 8000
 USER teach

@@ -16,7 +16,11 @@ from app.api import viewer as viewer_api
 from app.auth.accounts import Accounts
 from app.auth.bootstrap import first_admin, refuse_open_without_accounts
 from app.auth.roles import audit_routes
+from app.hardening.body_limit import BodyLimit
+from app.hardening.headers import SecurityHeaders
+from app.hardening.origins import OriginGuard
 from app.hardening.ratelimit import RateLimiter
+from app.store.documents import MAX_DOCUMENT_BYTES
 from app.sessions.manager import SessionManager
 from app.settings import Settings
 from app.store.database import Store
@@ -57,6 +61,11 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         first_admin(cfg, app.state.accounts)
         refuse_open_without_accounts(cfg, app.state.accounts)
         app.state.login_limiter = RateLimiter(cfg.login_attempts_per_minute, window_s=60.0)
+        # Routes that take more than a JSON body: (their cap, the words of their refusal).
+        app.state.body_limits = {
+            ("POST", "/api/programs/import"): (MAX_DOCUMENT_BYTES, programs.DOCUMENT_TOO_LARGE),
+            ("POST", "/api/workpieces"): (workpieces.upload_limit_bytes(cfg), workpieces.upload_too_large(cfg)),
+        }
         app.state.workpieces = _catalogue()
         # Uploaded parts survive restarts: rebuilt from <data_dir>/workpieces before the first request.
         app.state.library = WorkpieceLibrary(cfg.data_dir)
@@ -99,6 +108,11 @@ def create_app(settings: Settings | None = None) -> FastAPI:
 
     app.include_router(viewer_router)
     audit_routes(app)  # every route declares its role (app/auth/roles.py), or the app does not build
+    # Outermost last: every answer (a refusal too) carries the security headers; Host and Origin are
+    # checked before a byte of the body is read; the body cap wraps the routes.
+    app.add_middleware(BodyLimit)
+    app.add_middleware(OriginGuard)
+    app.add_middleware(SecurityHeaders)
     # Last: a mount at "/" would otherwise shadow /api and /viser.
     app.mount("/", StaticFiles(directory=STATIC_DIR, html=True), name="static")
     return app

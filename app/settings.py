@@ -40,7 +40,7 @@ class Settings(BaseSettings):
     max_json_kb: float = Field(1000.0, gt=0, le=100_000)
     # Per-user storage quotas (count → 429, bytes → 413).
     quota_programs: int = Field(2000, ge=0, le=10_000_000)
-    quota_program_mb: float = Field(100.0, ge=0, le=1_000_000)
+    quota_program_mb: float = Field(50.0, ge=0, le=1_000_000)
     quota_parts: int = Field(100, ge=0, le=1_000_000)
     quota_part_mb: float = Field(500.0, ge=0, le=1_000_000)
     # First admin, created at start-up when no account exists (Docker: set both, then unset).

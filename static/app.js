@@ -17,7 +17,7 @@ class ApiError extends Error {}
 // The one API helper of the page (parts.js and programs.js call it too): a JSON body, or a raw
 // `body` with its `contentType` (a File streams as it is); errors become sentences.
 async function api(method, url, json, { body, contentType } = {}) {
-  const opts = { method, headers: {} };
+  const opts = { method, headers: method === "GET" ? {} : csrfHeaders() };  // auth.js
   if (json !== undefined) {
     opts.headers["Content-Type"] = "application/json";
     opts.body = JSON.stringify(json);
@@ -31,6 +31,7 @@ async function api(method, url, json, { body, contentType } = {}) {
   } catch (e) {
     throw new ApiError(`The server did not answer (${e.message}). Is contour-teach serve running?`);
   }
+  if (res.status === 401) toLogin();  // the login expired or was revoked
   if (res.status === 204) return null;
   let data = null;
   try { data = await res.json(); } catch (_) { /* not JSON: never show a raw body */ }
@@ -55,8 +56,8 @@ function detailText(detail) {
 
 function describeStatus(code) {
   return {
-    400: "Bad request", 404: "Not found", 409: "Not possible now", 410: "Deleted", 413: "Too large",
-    415: "Unsupported file", 422: "Invalid parameter", 429: "Too many sessions", 500: "Server error",
+    400: "Bad request", 401: "Not logged in", 403: "Not allowed", 404: "Not found", 409: "Not possible now", 410: "Deleted", 413: "Too large",
+    415: "Unsupported file", 422: "Invalid parameter", 429: "Too many", 500: "Server error",
     502: "Server unreachable", 503: "Server busy",
   }[code] || `Error ${code}`;
 }
@@ -346,6 +347,7 @@ function control(action) {
 }
 
 async function init() {
+  await authReady;  // auth.js: local mode, or logged in (else it went to the login page)
   $("params").addEventListener("submit", startSession);
   $("btn-pause").onclick = control("pause");
   $("btn-resume").onclick = control("resume");

@@ -136,6 +136,7 @@ function upload() {
   // XMLHttpRequest, not fetch: only it reports upload progress.
   const xhr = new XMLHttpRequest();
   xhr.open("POST", "/api/workpieces");
+  for (const [name, value] of Object.entries(csrfHeaders())) xhr.setRequestHeader(name, value);  // auth.js
   xhr.upload.onprogress = (e) => { if (e.lengthComputable) bar.value = e.loaded / e.total; };
   xhr.upload.onload = () => { status.textContent = "Checking the mesh…"; };
   xhr.onerror = () => {

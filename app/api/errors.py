@@ -16,6 +16,7 @@ from pydantic import BaseModel
 from app.auth.accounts import AccountError, AccountExists, AccountNotFound, LocalModeHasNoAccounts
 from app.auth.passwords import PasswordRefused
 from app.auth.roles import Forbidden, NotLoggedIn
+from app.hardening.quotas import QuotaExceeded, StorageQuotaExceeded
 from app.hardening.ratelimit import RateLimited
 from app.parts.library import WorkpieceDeleted, WorkpieceLocked, WorkpieceNotFound
 from app.sessions.manager import CapReached, InvalidTransition, SessionError, SessionNotFound
@@ -83,6 +84,8 @@ STATUS: dict[type[Exception], int] = {
     LocalModeHasNoAccounts: 409,
     PasswordRefused: 422,
     RateLimited: 429,
+    QuotaExceeded: 429,
+    StorageQuotaExceeded: 413,
     # the request's shape
     BodyTooLarge: 413,
     MediaTypeUnsupported: 415,

@@ -9,12 +9,14 @@ from pydantic import BaseModel, ConfigDict, Field
 from starlette.concurrency import run_in_threadpool
 
 from app.api.deps import ManagerDep as Manager
-from app.api.deps import StoreDep
+from app.api.deps import SettingsDep, StoreDep
 from app.api.errors import BodyTooLarge
+from app.api.sessions import Speed
 from app.auth.roles import NOT_FOUND, Principal, require_role
+from app.hardening.quotas import check_program_quota
 from app.sessions.manager import InvalidTransition, json_safe
 from app.sessions.playback_runs import start_playback
-from app.store.database import Program
+from app.store.database import Program, document_size
 from app.store.documents import MAX_DOCUMENT_BYTES, DocumentError, check_document, clean_name, default_name, parse_document
 from app.store.downloads import EXPORT_FORMATS, content_disposition, render
 from sim.playback import PLAYBACK_MODES
@@ -42,12 +44,13 @@ class PlaybackIn(BaseModel):
     """POST /api/programs/{id}/playback."""
 
     model_config = _STRICT
-    speed: float = Field(1.0, ge=0, le=1000, description="real-time factor of the view; 0 = as fast as possible")
+    speed: Speed = 1.0
     mode: Literal[tuple(PLAYBACK_MODES)] = Field(
         "joint", description="; ".join(f"{name}: {summary}" for name, summary in PLAYBACK_MODES.items()))
     speed_pct: float = Field(100.0, ge=1, le=100, description="the arm's programmed speed, like V+ SPEED [% of the joint maxima]")
 
 
+DOCUMENT_TOO_LARGE = f"the document is over {MAX_DOCUMENT_BYTES} bytes; that many are accepted at most"
 Operator = Annotated[Principal, Depends(require_role("operator"))]
 
 
@@ -67,7 +70,7 @@ def _detail(program: Program) -> dict[str, Any]:
 
 
 @router.post("", status_code=201)
-def save(who: Operator, body: SaveIn, store: StoreDep, manager: Manager) -> dict[str, Any]:
+def save(who: Operator, body: SaveIn, store: StoreDep, manager: Manager, settings: SettingsDep) -> dict[str, Any]:
     """Keep a finished teaching session (state "done") as a program."""
     session = manager.get(body.session_id)  # SessionNotFound → 404
     if session.kind != "teach":
@@ -81,6 +84,7 @@ def save(who: Operator, body: SaveIn, store: StoreDep, manager: Manager) -> dict
     except DocumentError as exc:  # e.g. a run that recorded no knot
         raise InvalidTransition(f"session {session.id!r} has no program to save: {exc}") from None
     name = clean_name(body.name, "name") if body.name is not None and body.name.strip() else default_name(doc)
+    check_program_quota(settings, store, who, document_size(doc))
     return _detail(store.add(name, doc, session_id=session.id, owner_id=who.user_id))
 
 
@@ -90,7 +94,7 @@ _DOCUMENT_BODY = {"requestBody": {"required": True, "description": "a path docum
 
 
 @router.post("/import", status_code=201, openapi_extra=_DOCUMENT_BODY)
-async def import_document(who: Operator, request: Request, store: StoreDep,
+async def import_document(who: Operator, request: Request, store: StoreDep, settings: SettingsDep,
                           name: Annotated[str | None, Query(description="program name; empty = part and knot count")] = None
                           ) -> dict[str, Any]:
     """Store a path document sent as the JSON body (as downloaded, or from `contour-teach teach --out`)."""
@@ -103,12 +107,17 @@ async def import_document(who: Operator, request: Request, store: StoreDep,
     async for chunk in request.stream():
         size += len(chunk)
         if size > MAX_DOCUMENT_BYTES:
-            raise BodyTooLarge(f"the document is over {MAX_DOCUMENT_BYTES} bytes; that many are accepted at most")
+            raise BodyTooLarge(DOCUMENT_TOO_LARGE)
         chunks.append(chunk)
     doc = parse_document(b"".join(chunks))
     label = clean_name(name, "name") if name is not None and name.strip() else default_name(doc)
     # The store is synchronous (a short transaction); keep the event loop free while it runs.
-    program = await run_in_threadpool(store.add, label, doc, None, who.user_id)
+
+    def keep() -> Program:
+        check_program_quota(settings, store, who, document_size(doc))
+        return store.add(label, doc, None, who.user_id)
+
+    program = await run_in_threadpool(keep)
     return _detail(program)
 
 

@@ -8,13 +8,13 @@ from typing import Annotated, Any, Literal
 
 from fastapi import APIRouter, Depends, Request, Response
 from fastapi.sse import EventSourceResponse, ServerSentEvent
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import AfterValidator, BaseModel, ConfigDict, Field
 
 from app.api.deps import ManagerDep as Manager
 from app.api.deps import SessionDep as Session
 from app.api.deps import ViewerDep
 from app.auth.roles import require_role
-from app.sessions.manager import TERMINAL_STATES
+from app.sessions.manager import MAX_SPEED, MIN_SPEED, TERMINAL_STATES
 from sim.algorithms import ALGORITHMS, algorithm_summaries
 from sim.config import SENSOR_PRESETS
 
@@ -57,6 +57,17 @@ class PlacementIn(BaseModel):
     yaw_deg: float | None = Field(None, ge=-360, le=360, description="part rotation about Z [deg]")
 
 
+def _paceable(speed: float) -> float:
+    if 0 < speed < MIN_SPEED:
+        raise ValueError(f"give 0 (as fast as possible) or a real-time factor from {MIN_SPEED:g} to {MAX_SPEED:g}")
+    return speed
+
+
+# The real-time factor of a run (teaching or playback); one definition for both routes.
+Speed = Annotated[float, Field(ge=0, le=MAX_SPEED, description=f"real-time factor, {MIN_SPEED:g} to {MAX_SPEED:g}; "
+                                                               "0 = as fast as possible"), AfterValidator(_paceable)]
+
+
 class SessionIn(BaseModel):
     """POST /api/sessions body; every field optional, the engine fills in the paper's defaults."""
 
@@ -67,7 +78,7 @@ class SessionIn(BaseModel):
     path: PathIn | None = None
     algorithm: Literal[tuple(ALGORITHMS)] | None = Field(
         None, description="; ".join(f"{name}: {summary}" for name, summary in algorithm_summaries().items()))
-    speed: float = Field(1.0, ge=0, le=1000, description="real-time factor; 0 = as fast as possible")
+    speed: Speed = 1.0
     seed: int | None = Field(None, ge=0, le=2**32 - 1)
 
     def engine_params(self) -> dict[str, Any]:

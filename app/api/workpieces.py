@@ -18,6 +18,7 @@ from starlette.formparsers import MultiPartException, MultiPartParser
 from app.api.deps import CatalogueDep, LibraryDep, ManagerDep, SettingsDep, StoreDep, ViewerDep, WorkpieceDep
 from app.api.errors import BodyTooLarge, MediaTypeUnsupported, RequestInvalid
 from app.auth.roles import NOT_FOUND, Principal, require_role
+from app.hardening.quotas import check_part_quota
 from app.parts.library import WorkpieceLocked, stored_frame
 from app.sessions.manager import LIVE_STATES
 from app.store.database import Program
@@ -132,6 +133,15 @@ class _TooLarge(Exception):
     pass
 
 
+def upload_limit_bytes(settings: Any) -> int:
+    """The most a mesh upload's body may be: the file cap plus the form around it [bytes]."""
+    return int(settings.max_upload_mb * 1_000_000) + _FORM_OVERHEAD_BYTES
+
+
+def upload_too_large(settings: Any) -> str:
+    return f"the upload is over the limit of {settings.max_upload_mb:g} MB: decimate the mesh or export it as binary STL"
+
+
 async def _limited(request: Request, limit: int) -> AsyncGenerator[bytes, None]:
     """The body as it arrives, refused the moment it passes `limit` bytes (whatever Content-Length said)."""
     seen = 0
@@ -191,8 +201,8 @@ async def upload(who: Annotated[Principal, Depends(require_role("operator"))], r
     or a bad placement field. A refused upload writes nothing.
     """
     max_bytes = int(settings.max_upload_mb * 1_000_000)
-    limit = max_bytes + _FORM_OVERHEAD_BYTES
-    too_big = f"the upload is over the limit of {settings.max_upload_mb:g} MB: decimate the mesh or export it as binary STL"
+    limit = upload_limit_bytes(settings)
+    too_big = upload_too_large(settings)
     declared = request.headers.get("content-length", "")
     if declared.isdigit() and int(declared) > limit:
         raise BodyTooLarge(too_big)  # refused before reading a byte
@@ -233,6 +243,7 @@ async def upload(who: Annotated[Principal, Depends(require_role("operator"))], r
         await form_data.close()
 
     def build():
+        check_part_quota(settings, library, who, len(data))  # the file's size stands in for the stored mesh's
         loaded = load_user_mesh(data, file_type, units=units, up_axis=up_axis, max_faces=settings.max_faces,
                                 max_bytes=max_bytes)
         return library.add(loaded, placement, name, owner_id=who.user_id)

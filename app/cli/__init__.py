@@ -1,4 +1,4 @@
-"""The `contour-teach` console script: `teach` (headless run), `serve` (the web app), `export` (JSON, CSV, V+), `study` (SDD x DX), `scan` (a surface), `vplus run` (a .v2 program on the arm)."""
+"""The `contour-teach` console script: `teach` (headless run), `serve` (the web app), `export` (JSON, CSV, V+), `study` (SDD x DX), `scan` (a surface), `vplus run` (a .v2 program on the arm), `user` (accounts)."""
 
 from __future__ import annotations
 
@@ -11,6 +11,7 @@ from app.cli.export import add_export_parser
 from app.cli.scan import add_scan_parser
 from app.cli.study import add_study_parser
 from app.cli.teach import add_teach_parser
+from app.cli.user import add_user_parser
 from app.cli.vplus import add_vplus_parser
 
 
@@ -24,6 +25,10 @@ def _serve(args: argparse.Namespace) -> int:
     # Flags override CONTOUR_TEACH_* variables, which override the defaults.
     overrides = {k: v for k, v in (("host", args.host), ("port", args.port), ("data_dir", args.data_dir)) if v is not None}
     settings = Settings(**overrides)
+    message = _preflight(settings)
+    if message is not None:
+        print(f"contour-teach serve: {message}", file=sys.stderr)
+        return 2
     uvicorn.run(
         create_app(settings),
         host=settings.host,
@@ -32,6 +37,30 @@ def _serve(args: argparse.Namespace) -> int:
         log_level=args.log_level,
     )
     return 0
+
+
+def _preflight(settings) -> str | None:
+    """Why the server must not start (beyond loopback with nobody to log in), or None; says the mode it starts in."""
+    from app.auth.accounts import Accounts
+    from app.auth.bootstrap import RefusedToStart, first_admin, refuse_open_without_accounts
+    from app.auth.identity import login_required
+    from app.store.database import Store
+
+    store = Store.open(settings.data_dir, settings.database_url)
+    try:
+        accounts = Accounts(store)
+        first_admin(settings, accounts)
+        refuse_open_without_accounts(settings, accounts)
+        if login_required(settings, accounts):
+            print(f"accounts: login required ({len(accounts.users())} accounts)", file=sys.stderr)
+        else:
+            print("local mode: bound to loopback with no account, so no login (anyone on this computer may "
+                  "use it); `contour-teach user add NAME --role admin` turns login on", file=sys.stderr)
+    except RefusedToStart as exc:
+        return str(exc)
+    finally:
+        store.close()
+    return None
 
 
 def add_serve_parser(subparsers: argparse._SubParsersAction) -> None:
@@ -56,6 +85,7 @@ def build_parser() -> argparse.ArgumentParser:
     add_study_parser(subparsers)
     add_scan_parser(subparsers)
     add_vplus_parser(subparsers)
+    add_user_parser(subparsers)
     return parser
 
 

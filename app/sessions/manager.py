@@ -24,6 +24,10 @@ TERMINAL_STATES = ("done", "stopped", "failed")
 # If pacing falls this far behind real time (slow machine, debugger), re-anchor the clock instead
 # of fast-forwarding to catch up: a burst of unpaced motion is worse than a slightly slow run.
 _MAX_LAG_S = 0.25
+# Slowest real-time factor a run may be paced at (0 = unpaced): 20x slow motion. Slower only ties up
+# a worker slot for hours (speed 1e-9 would wait ~10^7 s per move).
+MIN_SPEED = 0.05
+MAX_SPEED = 1000.0
 
 
 def json_safe(value: Any) -> Any:
@@ -291,7 +295,7 @@ class ManagedSession:
             target = self._wall0 + sim_s / self.speed
             lag = time.perf_counter() - target
             if lag < 0:
-                time.sleep(-lag)
+                self._stop.wait(-lag)  # not time.sleep: Stop and Delete wake the worker at once
             elif lag > _MAX_LAG_S:
                 self._wall0 += lag
         self._push_frame(engine)

@@ -12,6 +12,7 @@ import trimesh
 from sim.config import COBRA_S600
 from sim.errors import MeshError, MeshInvalid, MeshTooLarge, MeshUnitsImplausible
 from sim.parts.mesh_formats import check_file_type, sniff, too_many_faces
+from sim.parts.ply_ascii import is_ascii_ply, read_ascii_ply
 from sim.parts.orientation import DEFAULT_UP_AXIS, auto_up_axis, check_up_axis, turned
 from sim.parts.units import DEFAULT_UNITS, UNIT_NAMES, UNITS_TO_MM, UnitSuggestion, check_units, suggest_units
 
@@ -44,7 +45,11 @@ class LoadedMesh:
         return (hi[0] - lo[0], hi[1] - lo[1], hi[2] - lo[2])
 
 
-def _parse(data: bytes, file_type: str) -> trimesh.Scene:
+def _parse(data: bytes, file_type: str, max_faces: int) -> trimesh.Scene:
+    if file_type == "ply" and is_ascii_ply(data):
+        # trimesh's ASCII PLY reader costs ~20x the file in memory; ours stays within ~4x (ply_ascii.py)
+        vertices, faces = read_ascii_ply(data, max_faces)
+        return trimesh.Scene(trimesh.Trimesh(vertices=vertices, faces=faces, process=False))
     kwargs = {"process": False}
     if file_type == "glb":
         # materials would decode embedded images with PIL (a decompression bomb); we need none
@@ -138,7 +143,7 @@ def load_user_mesh(
     sniff(data, file_type, max_faces)
 
     warnings: list[str] = []
-    scene = _parse(data, file_type)
+    scene = _parse(data, file_type, max_faces)
     vertices, faces = _flatten(scene, max_faces, warnings)
     del scene
     if len(faces) == 0:

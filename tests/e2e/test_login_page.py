@@ -1,0 +1,145 @@
+"""Accounts in headless Chromium: two browsers log in with different roles against a real uvicorn; no CSP breaks the page or the viewer."""
+
+from __future__ import annotations
+
+import threading
+import time
+
+import httpx
+import pytest
+import uvicorn
+
+from app.auth.accounts import Accounts
+from app.main import create_app
+from app.settings import Settings
+from app.store.database import Store
+from app.viewer.proxy import WS_MAX_SIZE
+from tests.auth_helpers import PASSWORD
+from tests.e2e.test_page import _free_port, _image_stats, browser  # noqa: F401  (browser: a pytest fixture)
+
+pytestmark = pytest.mark.browser
+
+
+def _serve(data_dir, accounts: dict[str, str]):
+    store = Store.open(data_dir)
+    for name, role in accounts.items():
+        Accounts(store).add_user(name, role, PASSWORD)
+    store.close()
+    port = _free_port()
+    server = uvicorn.Server(uvicorn.Config(create_app(Settings(data_dir=data_dir, port=port)), host="127.0.0.1",
+                                           port=port, ws_max_size=WS_MAX_SIZE, log_level="warning"))
+    thread = threading.Thread(target=server.run, daemon=True)
+    thread.start()
+    url = f"http://127.0.0.1:{port}"
+    deadline = time.monotonic() + 20
+    while time.monotonic() < deadline:
+        try:
+            if httpx.get(f"{url}/api/health", timeout=1).status_code == 200:
+                return url, server, thread
+        except httpx.HTTPError:
+            time.sleep(0.1)
+    raise RuntimeError("uvicorn did not come up")
+
+
+@pytest.fixture(scope="module")
+def team_url(tmp_path_factory):
+    url, server, thread = _serve(tmp_path_factory.mktemp("data"), {"ada": "admin", "olga": "operator", "vera": "viewer"})
+    yield url
+    server.should_exit = True
+    thread.join(10)
+
+
+def watch(page) -> list[str]:
+    """Page errors, failed API calls and CSP violations, collected as they happen."""
+    problems: list[str] = []
+    page.on("pageerror", lambda e: problems.append(f"page error: {e}"))
+    page.on("console", lambda m: problems.append(f"console: {m.text}")
+            if "Content Security Policy" in m.text or "Refused to" in m.text else None)
+    return problems
+
+
+def log_in(browser, url, name, password=PASSWORD):
+    context = browser.new_context(viewport={"width": 1400, "height": 1000})
+    page = context.new_page()
+    problems = watch(page)
+    page.goto(url + "/")
+    page.wait_for_url("**/login.html?next=*")
+    page.wait_for_selector("body[data-login-ready='1']")
+    page.fill("#login-name", name)
+    page.fill("#login-password", password)
+    page.click("#btn-login")
+    if password == PASSWORD:
+        page.wait_for_url(url + "/")
+    return context, page, problems
+
+
+def test_two_browsers_two_roles(team_url, browser):
+    # Anonymous: the page sends you to the login page; a wrong password is said in words.
+    context, page, _ = log_in(browser, team_url, "olga", "not her password")
+    page.wait_for_selector("#login-error:not([hidden])")
+    assert "wrong user name or password" in page.inner_text("#login-error")
+    context.close()
+
+    # The operator teaches.
+    op_ctx, op, op_problems = log_in(browser, team_url, "olga")
+    op.wait_for_selector("body[data-ready='1']")
+    assert "olga (operator)" in op.inner_text("#who") and op.is_hidden("#mode-banner")
+    cookie = next(c for c in op_ctx.cookies() if c["name"] == "contour_teach_session")
+    assert cookie["httpOnly"] and cookie["sameSite"] == "Strict"
+    assert op.evaluate("document.cookie") == ""  # not readable by scripts
+    op.select_option("#workpiece_id", "semicircle")
+    op.fill("#speed", "0")
+    op.click("#btn-start")
+    op.wait_for_selector("#state[data-state='done']", timeout=90_000)
+
+    # The 3D view drew the arm: the websocket through the proxy took the login.
+    frame = op.frame_locator("#viewer-frame")
+    frame.locator("canvas").first.wait_for(timeout=60_000)
+    box = op.locator("#viewer-frame").bounding_box()
+    clip = {"x": box["x"] + 0.2 * box["width"], "y": box["y"] + 0.35 * box["height"],
+            "width": 0.6 * box["width"], "height": 0.6 * box["height"]}
+    stats = (0.0, 0)
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline:
+        stats = _image_stats(op.screenshot(clip=clip))
+        if stats[0] > 12.0 and stats[1] > 300:
+            break
+        time.sleep(0.5)
+    assert stats[0] > 12.0 and stats[1] > 300, f"viewer looks blank: std {stats[0]:.1f}, {stats[1]} colours"
+    op.goto("about:blank")  # two WebGL views at once are too much for a loaded 2-core machine
+
+    # The viewer, in another browser (her own cookies), watches but may not start a run: said in words.
+    v_ctx, viewer, v_problems = log_in(browser, team_url, "vera")
+    viewer.wait_for_selector("body[data-ready='1']", timeout=60_000)
+    assert "vera (viewer)" in viewer.inner_text("#who")
+    viewer.wait_for_selector("#session-list tr[data-id]", timeout=60_000)  # olga's run is listed for her too
+    viewer.fill("#speed", "0")
+    viewer.click("#btn-start")
+    viewer.wait_for_selector("#error:not([hidden])", timeout=60_000)
+    assert "vera is a viewer" in viewer.inner_text("#error") and "operator" in viewer.inner_text("#error")
+    v_ctx.close()
+
+    # Olga is still logged in; logging out sends her to the login page and ends the cookie on the server.
+    op.goto(team_url + "/")
+    op.wait_for_selector("#btn-logout", timeout=60_000)
+    op.click("#btn-logout")
+    op.wait_for_url("**/login.html?next=*")
+    assert httpx.get(f"{team_url}/api/programs", cookies={"contour_teach_session": cookie["value"]}).status_code == 401
+    assert not op_problems and not v_problems, op_problems + v_problems
+    op_ctx.close()
+
+
+def test_local_mode_says_so_and_needs_no_login(tmp_path, browser):
+    url, server, thread = _serve(tmp_path, {})
+    try:
+        page = browser.new_page()
+        problems = watch(page)
+        page.goto(url + "/")
+        page.wait_for_selector("body[data-ready='1']")
+        assert "Local mode" in page.inner_text("#mode-banner") and "contour-teach user add" in page.inner_text("#mode-banner")
+        page.goto(url + "/login.html")
+        page.wait_for_selector("#login-local:not([hidden])")
+        assert not problems, problems
+    finally:
+        server.should_exit = True
+        thread.join(10)
