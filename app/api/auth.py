@@ -8,6 +8,7 @@ from fastapi import APIRouter, Depends, Request, Response
 from pydantic import BaseModel, ConfigDict, Field
 from starlette.concurrency import run_in_threadpool
 
+from app.api.responses import RESPONSE, ApiKeyOut, Me, NewApiKey
 from app.auth.accounts import LocalModeHasNoAccounts
 from app.auth.cookies import SESSION_COOKIE, clear_login_cookie, set_login_cookie
 from app.auth.identity import login_required
@@ -44,7 +45,7 @@ def _me(request: Request, who: Principal | None) -> dict[str, Any]:
     }
 
 
-@router.post("/login", dependencies=[Depends(public)])
+@router.post("/login", dependencies=[Depends(public)], response_model=Me, **RESPONSE)
 async def login(body: LoginIn, request: Request, response: Response) -> dict[str, Any]:
     """Check the password; set the HttpOnly login cookie; answer who you are and the CSRF token.
 
@@ -76,7 +77,7 @@ def logout(request: Request) -> Response:
     return response
 
 
-@router.get("/me")
+@router.get("/me", response_model=Me, **RESPONSE)
 def me(request: Request, who: Annotated[Principal | None, Depends(public)]) -> dict[str, Any]:
     """Mode ("local": no accounts, no login; "accounts"), and who this request is from (null = not logged in)."""
     return _me(request, who)
@@ -88,14 +89,14 @@ def _account(who: Principal) -> None:
                                      "contour-teach user add NAME --role admin")
 
 
-@router.get("/keys")
+@router.get("/keys", response_model=list[ApiKeyOut], **RESPONSE)
 def list_keys(request: Request, who: Caller) -> list[dict[str, Any]]:
     """Your API keys (prefix and label only: a key is shown once, when made)."""
     _account(who)
     return [k.summary() for k in request.app.state.accounts.keys(who.user_id)]
 
 
-@router.post("/keys", status_code=201)
+@router.post("/keys", status_code=201, response_model=NewApiKey, **RESPONSE)
 def new_key(request: Request, who: Caller, body: KeyIn | None = None) -> dict[str, Any]:
     """A new API key for scripts: send it as 'Authorization: Bearer KEY'. It has your role."""
     _account(who)

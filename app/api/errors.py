@@ -11,7 +11,6 @@ from __future__ import annotations
 from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
-from pydantic import BaseModel
 
 from app.auth.accounts import AccountError, AccountExists, AccountNotFound, LocalModeHasNoAccounts
 from app.auth.passwords import PasswordRefused
@@ -23,6 +22,8 @@ from app.sessions.manager import CapReached, InvalidTransition, SessionError, Se
 from app.sessions.playback_runs import PlaybackRefused
 from app.store.database import ProgramNotFound
 from app.store.documents import DocumentError
+from app.store.studies import StudyNotFound
+from app.studies.jobs import StudyConflict, StudyRefused
 from sim.errors import (
     ConfigError,
     ContourTeachError,
@@ -32,6 +33,7 @@ from sim.errors import (
     MeshTooLarge,
     PlaybackError,
     UnreachableError,
+    VplusError,
 )
 
 
@@ -47,17 +49,12 @@ class RequestInvalid(ValueError):
     """The request's form, fields or query do not say what the route needs; the message says which."""
 
 
-class ErrorOut(BaseModel):
-    """Every refusal: one sentence saying what is wrong and how to fix it."""
-
-    detail: str
-
-
 # error class -> HTTP status
 STATUS: dict[type[Exception], int] = {
     # the engine
     ContourTeachError: 422,
     ConfigError: 422,
+    VplusError: 422,  # str() names the line and why
     UnreachableError: 422,
     PlaybackError: 422,
     MeshError: 422,
@@ -90,6 +87,10 @@ STATUS: dict[type[Exception], int] = {
     BodyTooLarge: 413,
     MediaTypeUnsupported: 415,
     RequestInvalid: 422,
+    # studies
+    StudyNotFound: 404,
+    StudyRefused: 422,
+    StudyConflict: 409,
 }
 
 

@@ -8,6 +8,7 @@ from fastapi import APIRouter, Depends, Request, Response
 from pydantic import BaseModel, ConfigDict, Field
 from starlette.concurrency import run_in_threadpool
 
+from app.api.responses import RESPONSE, UserOut
 from app.auth.passwords import MAX_PASSWORD_CHARS, MIN_PASSWORD_CHARS
 from app.auth.roles import ROLES, require_role
 from app.sessions.manager import InvalidTransition
@@ -22,12 +23,12 @@ class UserIn(BaseModel):
     password: str = Field(min_length=MIN_PASSWORD_CHARS, max_length=MAX_PASSWORD_CHARS)
 
 
-@router.get("")
+@router.get("", response_model=list[UserOut], **RESPONSE)
 def list_users(request: Request) -> list[dict[str, Any]]:
     return [u.summary() for u in request.app.state.accounts.users()]
 
 
-@router.post("", status_code=201)
+@router.post("", status_code=201, response_model=UserOut, **RESPONSE)
 async def add_user(body: UserIn, request: Request) -> dict[str, Any]:
     user = await run_in_threadpool(request.app.state.accounts.add_user, body.name, body.role, body.password)
     return user.summary()

@@ -17,6 +17,7 @@ from starlette.formparsers import MultiPartException, MultiPartParser
 
 from app.api.deps import CatalogueDep, LibraryDep, ManagerDep, SettingsDep, StoreDep, ViewerDep, WorkpieceDep
 from app.api.errors import BodyTooLarge, MediaTypeUnsupported, RequestInvalid
+from app.api.responses import RESPONSE, Previewing, WorkpieceDeletedOut, WorkpieceDetail, WorkpieceRow, download
 from app.auth.roles import NOT_FOUND, Principal, require_role
 from app.hardening.quotas import check_part_quota
 from app.parts.library import WorkpieceLocked, stored_frame
@@ -30,7 +31,8 @@ from sim.parts.mesh_formats import FILE_TYPES
 from sim.parts.mesh_loading import load_user_mesh
 from sim.parts.orientation import DEFAULT_UP_AXIS, UP_AXIS_CHOICES, check_up_axis
 from sim.parts.reach import fitting_centre, reach_problem
-from sim.parts.units import DEFAULT_UNITS, UNITS_TO_MM, check_units
+from sim.parts.height_limit import height_problem
+from sim.parts.units import DEFAULT_UNITS, UNIT_NAMES, UNITS_TO_MM, check_units
 
 router = APIRouter(prefix="/workpieces", tags=["workpieces"])
 
@@ -108,7 +110,27 @@ def _detail(library: Any, wp: Any) -> dict[str, Any]:
             # a centre that puts the whole footprint in reach, for the page's one-click re-place
             out["suggested_placement"] = None if centre is None else {
                 "x_mm": round(centre[0], 1), "y_mm": round(centre[1], 1), "yaw_deg": wp.placement.yaw_deg}
+        out["offers"] = _offers(out, wp, record)
+    else:
+        out["offers"] = []
     return out
+
+
+def _offers(detail: dict[str, Any], wp: Any, record: dict[str, Any]) -> list[dict[str, Any]]:
+    """The changes the warnings suggest, each a PATCH body with a label: what the page offers in one click."""
+    offers = []
+    s = detail["unit_suggestion"]
+    if s is not None:
+        dims = " × ".join(f"{v:.4g}" for v in s["extents_mm"])
+        offers.append({"label": f"Read it in {UNIT_NAMES[s['units']]} ({dims} mm)", "change": {"units": s["units"]}})
+    flat = record.get("flat_height_mm")
+    if flat is not None and height_problem(wp.top_mm) is not None and flat < wp.top_mm - 1e-6:
+        offers.append({"label": f"Lay it flat (up axis auto: {flat:.1f} mm tall)", "change": {"up_axis": "auto"}})
+    fix = detail["suggested_placement"]
+    if fix is not None:
+        offers.append({"label": f"Move it into reach (centre x {fix['x_mm']:.1f}, y {fix['y_mm']:.1f} mm)",
+                       "change": {"x_mm": fix["x_mm"], "y_mm": fix["y_mm"]}})
+    return offers
 
 
 def part_owner(conn) -> str | None | object:
@@ -120,7 +142,7 @@ def part_owner(conn) -> str | None | object:
 OwnerOnly = [Depends(require_role("operator", owner_of=part_owner))]
 
 
-@router.get("", dependencies=[Depends(require_role("viewer"))])
+@router.get("", dependencies=[Depends(require_role("viewer"))], response_model=list[WorkpieceRow], **RESPONSE)
 def list_workpieces(catalogue: CatalogueDep) -> list[dict[str, Any]]:
     """Built-ins first, then uploads in the order they came."""
     return [_row(wp) for wp in catalogue.values()]
@@ -192,7 +214,7 @@ def _name(form: dict[str, Any], upload: UploadFile) -> str:
     return clean_name(raw, "name")
 
 
-@router.post("", status_code=201, openapi_extra=_UPLOAD_BODY)
+@router.post("", status_code=201, openapi_extra=_UPLOAD_BODY, response_model=WorkpieceDetail, **RESPONSE)
 async def upload(who: Annotated[Principal, Depends(require_role("operator"))], request: Request, settings: SettingsDep, library: LibraryDep, catalogue: CatalogueDep) -> dict[str, Any]:
     """Upload a part as multipart/form-data (see the request body); 201 with its id, faces, placed bounds and warnings.
 
@@ -258,14 +280,14 @@ async def upload(who: Annotated[Principal, Depends(require_role("operator"))], r
 # --- one part -------------------------------------------------------------------------------------
 
 
-@router.get("/{workpiece_id}", dependencies=[Depends(require_role("viewer"))])
+@router.get("/{workpiece_id}", dependencies=[Depends(require_role("viewer"))], response_model=WorkpieceDetail, **RESPONSE)
 def get_workpiece(wp: WorkpieceDep, library: LibraryDep) -> dict[str, Any]:
     """Details of a part: bounds, faces, placement, default line; 410 for a deleted upload."""
     return _detail(library, wp)
 
 
 @router.get("/{workpiece_id}/mesh", response_class=Response, dependencies=[Depends(require_role("viewer"))],
-            responses={200: {"content": {"model/stl": {}}, "description": "binary STL of the placed part [mm]"}})
+            responses=download({"model/stl": "binary STL of the placed part [mm]"}, binary=True))
 def download_mesh(wp: WorkpieceDep) -> Response:
     """The part as placed on the table, world millimetres, binary STL."""
     data = wp.mesh.export(file_type="stl")
@@ -273,7 +295,7 @@ def download_mesh(wp: WorkpieceDep) -> Response:
                     headers={"Content-Disposition": content_disposition(safe_filename(wp.name, "stl", "workpiece"))})
 
 
-@router.delete("/{workpiece_id}", dependencies=OwnerOnly)
+@router.delete("/{workpiece_id}", dependencies=OwnerOnly, response_model=WorkpieceDeletedOut, **RESPONSE)
 def delete_workpiece(wp: WorkpieceDep, manager: ManagerDep, store: StoreDep, library: LibraryDep,
                      catalogue: CatalogueDep) -> dict[str, Any]:
     """Delete an uploaded part (its mesh files go); built-ins cannot be deleted (409).
@@ -307,7 +329,7 @@ class PlaceIn(BaseModel):
                                   description="part rotation about Z [deg]")
 
 
-@router.patch("/{workpiece_id}", dependencies=OwnerOnly)
+@router.patch("/{workpiece_id}", dependencies=OwnerOnly, response_model=WorkpieceDetail, **RESPONSE)
 def place_again(wp: WorkpieceDep, body: PlaceIn, manager: ManagerDep, store: StoreDep, library: LibraryDep,
                 catalogue: CatalogueDep) -> dict[str, Any]:
     """Re-read a stored upload in other units, turned to another up axis, or placed elsewhere (same id, no new upload).
@@ -357,7 +379,7 @@ class PreviewIn(BaseModel):
     end_mm: tuple[float, float] | None = Field(None, description="line end x, y [mm]; empty = the part's own")
 
 
-@router.post("/{workpiece_id}/preview", dependencies=[Depends(require_role("viewer"))])
+@router.post("/{workpiece_id}/preview", dependencies=[Depends(require_role("viewer"))], response_model=Previewing, **RESPONSE)
 def preview(wp: WorkpieceDep, viewer: ViewerDep, body: PreviewIn | None = None) -> dict[str, Any]:
     """Show the part (and the line to teach) in the 3D viewer without a session; clicks on it become picks."""
     body = body or PreviewIn()
