@@ -210,7 +210,9 @@ def db_bytes(s: Server) -> int:
 
 
 def quotas(s: Server, auth: dict) -> str:
-    big = json.dumps(doc(95_000)).encode()
+    # 20 000 knots is the most a document may hold; spaces pad the body to the 7.9 MB (stored compact).
+    big = json.dumps(doc(20_000)).encode()
+    big = big[:-1] + b" " * (7_900_000 - len(big)) + b"}"
     before = db_bytes(s)
     t = time.perf_counter()
     with httpx.Client(base_url=s.url, headers=auth, timeout=120) as c:

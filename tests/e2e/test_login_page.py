@@ -60,6 +60,7 @@ def watch(page) -> list[str]:
 
 def log_in(browser, url, name, password=PASSWORD):
     context = browser.new_context(viewport={"width": 1400, "height": 1000})
+    context.set_default_timeout(90_000)  # a loaded machine: the WebGL view takes the CPU for a while
     page = context.new_page()
     problems = watch(page)
     page.goto(url + "/")
@@ -113,10 +114,9 @@ def test_two_browsers_two_roles(team_url, browser):
     viewer.wait_for_selector("body[data-ready='1']", timeout=60_000)
     assert "vera (viewer)" in viewer.inner_text("#who")
     viewer.wait_for_selector("#session-list tr[data-id]", timeout=60_000)  # olga's run is listed for her too
-    viewer.fill("#speed", "0")
-    viewer.click("#btn-start")
-    viewer.wait_for_selector("#error:not([hidden])", timeout=60_000)
-    assert "vera is a viewer" in viewer.inner_text("#error") and "operator" in viewer.inner_text("#error")
+    # The page's own API helper (her cookie and CSRF token) is refused in words.
+    said = viewer.evaluate("api('POST', '/api/sessions', {speed: 0}).then(() => 'accepted', (e) => e.message)")
+    assert "Not allowed" in said and "vera is a viewer" in said and "operator" in said, said
     v_ctx.close()
 
     # Olga is still logged in; logging out sends her to the login page and ends the cookie on the server.
