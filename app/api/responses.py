@@ -124,7 +124,8 @@ class SessionDetail(SessionSummary):
 
 
 class Viewing(Out):
-    id: str
+    id: str = Field(description="the session now shown")
+    view: str = Field(description="the page's view that shows it")
     viewing: bool
 
 
@@ -226,6 +227,25 @@ class Pick(Out):
 class Picks(Out):
     items: list[Pick] = Field(description="oldest first")
     last: int = Field(description="the newest sequence number: ask with after=last next time")
+
+
+class CameraFraming(Out):
+    position_mm: list[float]
+    look_at_mm: list[float]
+
+
+class ViewState(Out):
+    """What the server draws into one page's 3D view."""
+
+    view: str
+    session_id: str | None = Field(description="the session shown; null while a part is previewed")
+    workpiece_id: str | None
+    clients: int = Field(description="browsers connected to this view")
+    preset: str = Field(description="3d, side or top")
+    follow: bool = Field(description="the camera follows the tool")
+    knots_drawn: int
+    frames_sent: int = Field(description="session frames drawn into this view's browsers")
+    camera: CameraFraming | None = Field(description="the framing the server last set (the user may orbit away)")
 
 
 class Me(Out):

@@ -14,8 +14,10 @@ from app.api.deps import ManagerDep as Manager
 from app.api.deps import SessionDep as Session
 from app.api.deps import ViewerDep
 from app.api.responses import RESPONSE, SessionDetail, SessionStatus, SessionSummary, TeachParams, Viewing
+from app.api.viewer import ViewParam
 from app.auth.roles import require_role
 from app.sessions.manager import MAX_SPEED, MIN_SPEED, TERMINAL_STATES
+from app.viewer.view_ids import DEFAULT_VIEW
 from sim.algorithms import ALGORITHMS, algorithm_summaries
 from sim.config import MAX_MOVES_RANGE, SENSOR_PRESETS
 
@@ -59,6 +61,10 @@ class PathIn(BaseModel):
                                               "empty = scaled to the contour's length, the step and the algorithm")
     max_steps: int | None = Field(None, ge=MAX_MOVES_RANGE[0], le=MAX_MOVES_RANGE[1], deprecated=True,
                                   description="the old name of max_moves (read as it)")
+    search_tol_mm: float | None = Field(None, gt=0, le=10, description="bracket of a vertical search; a knot "
+                                        "is measured when its height is bracketed this finely [mm]")
+    chord_tol_mm: float | None = Field(None, gt=0, le=50, description="adaptive_search: how far the polyline "
+                                       "through the knots may leave the contour [mm]")
 
 
 class PlacementIn(BaseModel):
@@ -153,10 +159,10 @@ def stop(session: Session) -> dict[str, Any]:
 
 
 @router.post("/{session_id}/view", dependencies=[Depends(require_role("viewer"))], response_model=Viewing, **RESPONSE)
-def view(session: Session, viewer: ViewerDep) -> dict[str, Any]:
-    """Make the shared 3D viewer show this session."""
-    viewer.show(session)
-    return {"id": session.id, "viewing": True}
+def view(session: Session, viewer: ViewerDep, view: ViewParam = DEFAULT_VIEW) -> dict[str, Any]:
+    """Show this session in one page's 3D view (`view`, the page's own id); other pages keep theirs."""
+    viewer.show(view, session)
+    return {"id": session.id, "view": view, "viewing": True}
 
 
 @router.get("/{session_id}/events", response_class=EventSourceResponse, dependencies=[Depends(require_role("viewer"))], responses=_EVENTS)
