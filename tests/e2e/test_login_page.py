@@ -2,51 +2,33 @@
 
 from __future__ import annotations
 
-import threading
 import time
 
 import httpx
 import pytest
-import uvicorn
 
 from app.auth.accounts import Accounts
-from app.main import create_app
-from app.settings import Settings
 from app.store.database import Store
-from app.viewer.proxy import WS_MAX_SIZE
 from tests.auth_helpers import PASSWORD
-from tests.e2e.test_page import _free_port, _image_stats, browser  # noqa: F401  (browser: a pytest fixture)
+from tests.api_helpers import live_server
+from tests.e2e.test_page import _image_stats, browser  # noqa: F401  (browser: a pytest fixture)
 
 pytestmark = pytest.mark.browser
 
 
-def _serve(data_dir, accounts: dict[str, str]):
+def _add_accounts(data_dir, accounts: dict[str, str]) -> None:
     store = Store.open(data_dir)
     for name, role in accounts.items():
         Accounts(store).add_user(name, role, PASSWORD)
     store.close()
-    port = _free_port()
-    server = uvicorn.Server(uvicorn.Config(create_app(Settings(data_dir=data_dir, port=port)), host="127.0.0.1",
-                                           port=port, ws_max_size=WS_MAX_SIZE, log_level="warning"))
-    thread = threading.Thread(target=server.run, daemon=True)
-    thread.start()
-    url = f"http://127.0.0.1:{port}"
-    deadline = time.monotonic() + 20
-    while time.monotonic() < deadline:
-        try:
-            if httpx.get(f"{url}/api/health", timeout=1).status_code == 200:
-                return url, server, thread
-        except httpx.HTTPError:
-            time.sleep(0.1)
-    raise RuntimeError("uvicorn did not come up")
 
 
 @pytest.fixture(scope="module")
 def team_url(tmp_path_factory):
-    url, server, thread = _serve(tmp_path_factory.mktemp("data"), {"ada": "admin", "olga": "operator", "vera": "viewer"})
-    yield url
-    server.should_exit = True
-    thread.join(10)
+    data_dir = tmp_path_factory.mktemp("data")
+    _add_accounts(data_dir, {"ada": "admin", "olga": "operator", "vera": "viewer"})
+    with live_server(data_dir) as (url, _):
+        yield url
 
 
 def watch(page) -> list[str]:
@@ -130,8 +112,7 @@ def test_two_browsers_two_roles(team_url, browser):
 
 
 def test_local_mode_says_so_and_needs_no_login(tmp_path, browser):
-    url, server, thread = _serve(tmp_path, {})
-    try:
+    with live_server(tmp_path) as (url, _):
         page = browser.new_page()
         problems = watch(page)
         page.goto(url + "/")
@@ -140,6 +121,3 @@ def test_local_mode_says_so_and_needs_no_login(tmp_path, browser):
         page.goto(url + "/login.html")
         page.wait_for_selector("#login-local:not([hidden])")
         assert not problems, problems
-    finally:
-        server.should_exit = True
-        thread.join(10)
