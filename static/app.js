@@ -111,6 +111,7 @@ function buildRequest() {
   put(body, "seed", numberField("seed", "Seed"));
   body.algorithm = $("algorithm").value;
   put(body.path, "chord_tol_mm", numberField("chord_tol_mm", "Chord tolerance"));
+  put(body.path, "max_moves", numberField("max_moves", "Move limit"));
   return body;
 }
 
@@ -143,6 +144,19 @@ function fillAlgorithms(list) {
   showAlgorithmSummary();
 }
 
+// The move limit's field takes its bounds and meaning from /api/meta (sim.config.RANGES is the one definition).
+function fillMoveLimit(meta) {
+  const r = meta.ranges["path.max_moves"];
+  const el = $("max_moves");
+  if (r) {
+    if (r.min !== null) el.min = r.min;
+    if (r.max !== null) el.max = r.max;
+    el.title = `${r.min}–${r.max} ${r.unit}: ${r.meaning}`;
+  }
+  const given = ((meta.defaults || {}).path || {}).max_moves;
+  el.value = given ?? "";
+}
+
 function updatePlaceholders() {
   const wp = workpieces.find((w) => w.id === $("workpiece_id").value);
   if (!wp) return;
@@ -171,6 +185,9 @@ function applyStatus(st) {
   setSensor("s1", st.s1);
   setSensor("s2", st.s2);
   if (st.knot_count !== undefined) $("knot-count").textContent = st.knot_count;
+  if (st.max_moves !== undefined && st.max_moves !== null) {
+    $("max-moves-used").textContent = `Session ${st.id.slice(0, 8)} runs with a limit of ${st.max_moves} moves.`;
+  }
   if (st.error) showError(`Session ${st.state}: ${st.error}`);
   updateButtons();
 }
@@ -238,6 +255,13 @@ const fmt = (v, digits = 2) => (v === null || v === undefined || Number.isNaN(v)
 function renderResults(d) {
   $("results").hidden = false;
   $("result-state").textContent = `(${d.state}${d.error ? ": " + d.error : ""})`;
+  // A run its fault stopped (e.g. the move limit) keeps the knots it taught: say so, and that they can be kept.
+  const partial = $("result-partial");
+  partial.hidden = !d.partial;
+  partial.textContent = d.partial
+    ? `Partial result: ${d.knots.length} knots kept. The run stopped before the contour's end (${d.error || "a fault"}). ` +
+      "You can save these knots as a program below (marked partial), or raise the move limit and run again."
+    : "";
   const m = d.metrics || {};
   $("metric-n").textContent = m.n ?? d.knots.length;
   $("metric-mse").textContent = fmt(m.mse_mm2);
@@ -471,7 +495,9 @@ async function init() {
       o.textContent = w.name;
       return o;
     }));
-    fillAlgorithms((await api("GET", "/api/meta")).algorithms);
+    const meta = await api("GET", "/api/meta");
+    fillAlgorithms(meta.algorithms);
+    fillMoveLimit(meta);
     fillDefaults(await api("GET", "/api/sessions/defaults"));
   } catch (e) {
     showError(e.message);

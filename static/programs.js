@@ -60,7 +60,7 @@
     const state = $("state").dataset.state;
     saveFor = null;
     $("prog-save-btn").disabled = true;
-    if (state !== "done") {
+    if (state !== "done" && state !== "failed") {
       $("prog-save-for").textContent = "Finish a teaching run to save it as a program.";
       return;
     }
@@ -71,14 +71,18 @@
       $("prog-save-for").textContent = `Cannot tell which session is done: ${e.message}`;
       return;
     }
-    if (!s || s.state !== "done") {
+    if (s && s.state === "failed" && !s.partial) {
+      $("prog-save-for").textContent = `Session ${s.id.slice(0, 8)} failed without knots to keep.`;
+    } else if (!s || (s.state !== "done" && s.state !== "failed")) {
       $("prog-save-for").textContent = "Finish a teaching run to save it as a program.";
     } else if (s.kind !== "teach") {
       $("prog-save-for").textContent = `Session ${s.id.slice(0, 8)} is a ${s.kind} run; only a teaching run is saved.`;
     } else {
       saveFor = s.id;
       $("prog-save-btn").disabled = false;
-      $("prog-save-for").textContent = `Session ${s.id.slice(0, 8)} (${s.workpiece_id}, ${s.knot_count} knots) is done.`;
+      $("prog-save-for").textContent = s.partial
+        ? `Session ${s.id.slice(0, 8)} (${s.workpiece_id}, ${s.knot_count} knots) stopped early: save its knots as a partial program.`
+        : `Session ${s.id.slice(0, 8)} (${s.workpiece_id}, ${s.knot_count} knots) is done.`;
     }
   }
 

@@ -146,6 +146,11 @@ def test_api_exposes_the_move_limit_and_saves_a_partial_run(live_client):
     d = wait_done(client, sid)
     assert d["state"] == "failed" and d["error"].startswith("max_moves:") and d["partial"] is True
     assert d["knots"] and d["metrics"]["n"] == len(d["knots"])  # the work so far is returned ...
+    assert d["max_moves"] == 30  # the limit it ran with, for the page
+    auto = client.post("/api/sessions", json={"speed": 0}).json()["id"]
+    client.post(f"/api/sessions/{auto}/start")
+    scaled = TeachSession(TeachConfig()).max_moves  # empty: scaled to the paper's contour by move_budget
+    assert wait_done(client, auto)["max_moves"] == scaled > 30
     saved = client.post("/api/programs", json={"session_id": sid})  # ... and can be kept
     assert saved.status_code == 201, saved.text
     program = client.get(f"/api/programs/{saved.json()['id']}").json()

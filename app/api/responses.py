@@ -96,6 +96,8 @@ class SessionStatus(Out):
     error: str | None = None
     partial: bool | None = Field(None, description="the run stopped before the contour's end (a fault, e.g. the move "
                                                    "limit) and keeps the knots it has")
+    max_moves: int | None = Field(None, description="teaching: the move limit this run uses (path.max_moves, or "
+                                                     "scaled to the contour when that is empty); null until it starts")
 
 
 class SessionSummary(SessionStatus):

@@ -128,6 +128,8 @@ class ManagedSession:
             "knot_count": len(self.knots),
             "error": self.error,
             "partial": bool(self.document and self.document.get("partial")),
+            # The move limit this run uses (given, or scaled to the contour), known once its engine is built.
+            "max_moves": getattr(self.engine, "max_moves", None),
         }
 
     def summary(self) -> dict[str, Any]:
