@@ -144,19 +144,6 @@ function fillAlgorithms(list) {
   showAlgorithmSummary();
 }
 
-// The move limit's field takes its bounds and meaning from /api/meta (sim.config.RANGES is the one definition).
-function fillMoveLimit(meta) {
-  const r = meta.ranges["path.max_moves"];
-  const el = $("max_moves");
-  if (r) {
-    if (r.min !== null) el.min = r.min;
-    if (r.max !== null) el.max = r.max;
-    el.title = `${r.min}–${r.max} ${r.unit}: ${r.meaning}`;
-  }
-  const given = ((meta.defaults || {}).path || {}).max_moves;
-  el.value = given ?? "";
-}
-
 function updatePlaceholders() {
   const wp = workpieces.find((w) => w.id === $("workpiece_id").value);
   if (!wp) return;
@@ -488,6 +475,7 @@ async function init() {
   $("algorithm").onchange = showAlgorithmSummary;
   updateButtons();
   try {
+    await loadMeta();  // static/meta.js: selects, ranges and defaults from GET /api/meta
     workpieces = await api("GET", "/api/workpieces");
     $("workpiece_id").replaceChildren(...workpieces.map((w) => {
       const o = document.createElement("option");
@@ -495,10 +483,8 @@ async function init() {
       o.textContent = w.name;
       return o;
     }));
-    const meta = await api("GET", "/api/meta");
-    fillAlgorithms(meta.algorithms);
-    fillMoveLimit(meta);
-    fillDefaults(await api("GET", "/api/sessions/defaults"));
+    fillAlgorithms(META.data.algorithms);  // the one-line summaries under the select
+    fillDefaults(META.data.defaults);
   } catch (e) {
     showError(e.message);
   }
