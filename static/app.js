@@ -110,6 +110,8 @@ function buildRequest() {
   put(body, "speed", numberField("speed", "Speed"));
   put(body, "seed", numberField("seed", "Seed"));
   body.algorithm = $("algorithm").value;
+  put(body.path, "chord_tol_mm", numberField("chord_tol_mm", "Chord tolerance"));
+  put(body.path, "max_moves", numberField("max_moves", "Move limit"));
   return body;
 }
 
@@ -122,9 +124,24 @@ function fillDefaults(defaults) {
   $("length_mm").value = p.length_mm ?? "";
   $("margin_mm").value = p.margin_mm ?? "";
   $("seed").value = defaults.seed ?? 0;
+  $("chord_tol_mm").value = p.chord_tol_mm ?? "";
   if (defaults.algorithm) $("algorithm").value = defaults.algorithm;
   if (defaults.workpiece_id) $("workpiece_id").value = defaults.workpiece_id;
   updatePlaceholders();
+  showAlgorithmSummary();
+}
+
+let algorithmSummaries = {};
+
+// One line under the menu says what the chosen algorithm does (the engine's own summary of it).
+function showAlgorithmSummary() {
+  $("algorithm-summary").textContent = algorithmSummaries[$("algorithm").value] || "";
+}
+
+function fillAlgorithms(list) {
+  algorithmSummaries = Object.fromEntries(list.map((a) => [a.name, a.summary]));
+  for (const o of $("algorithm").options) o.title = algorithmSummaries[o.value] || "";
+  showAlgorithmSummary();
 }
 
 function updatePlaceholders() {
@@ -155,6 +172,9 @@ function applyStatus(st) {
   setSensor("s1", st.s1);
   setSensor("s2", st.s2);
   if (st.knot_count !== undefined) $("knot-count").textContent = st.knot_count;
+  if (st.max_moves !== undefined && st.max_moves !== null) {
+    $("max-moves-used").textContent = `Session ${st.id.slice(0, 8)} runs with a limit of ${st.max_moves} moves.`;
+  }
   if (st.error) showError(`Session ${st.state}: ${st.error}`);
   updateButtons();
 }
@@ -222,6 +242,13 @@ const fmt = (v, digits = 2) => (v === null || v === undefined || Number.isNaN(v)
 function renderResults(d) {
   $("results").hidden = false;
   $("result-state").textContent = `(${d.state}${d.error ? ": " + d.error : ""})`;
+  // A run its fault stopped (e.g. the move limit) keeps the knots it taught: say so, and that they can be kept.
+  const partial = $("result-partial");
+  partial.hidden = !d.partial;
+  partial.textContent = d.partial
+    ? `Partial result: ${d.knots.length} knots kept. The run stopped before the contour's end (${d.error || "a fault"}). ` +
+      "You can save these knots as a program below (marked partial), or raise the move limit and run again."
+    : "";
   const m = d.metrics || {};
   $("metric-n").textContent = m.n ?? d.knots.length;
   $("metric-mse").textContent = fmt(m.mse_mm2);
@@ -236,6 +263,9 @@ function renderResults(d) {
   $("follow-span").textContent = fmt(f.span_mm, 1);
   $("metric-measured-n").textContent = m.measured_n ?? "—";
   $("metric-measured-rms").textContent = fmt(m.measured_rms_mm, 3);
+  $("metric-measured-max").textContent = fmt(m.measured_max_abs_mm, 3);
+  $("metric-chord-max").textContent = fmt(m.chord_max_mm, 3);
+  $("metric-coverage").textContent = fmt(m.coverage, 3);
 }
 
 // --- live plots --------------------------------------------------------------------------------
@@ -442,8 +472,10 @@ async function init() {
   $("btn-resume").onclick = control("resume");
   $("btn-stop").onclick = control("stop");
   $("workpiece_id").onchange = updatePlaceholders;
+  $("algorithm").onchange = showAlgorithmSummary;
   updateButtons();
   try {
+    await loadMeta();  // static/meta.js: selects, ranges and defaults from GET /api/meta
     workpieces = await api("GET", "/api/workpieces");
     $("workpiece_id").replaceChildren(...workpieces.map((w) => {
       const o = document.createElement("option");
@@ -451,7 +483,8 @@ async function init() {
       o.textContent = w.name;
       return o;
     }));
-    fillDefaults(await api("GET", "/api/sessions/defaults"));
+    fillAlgorithms(META.data.algorithms);  // the one-line summaries under the select
+    fillDefaults(META.data.defaults);
   } catch (e) {
     showError(e.message);
   }
