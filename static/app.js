@@ -112,6 +112,7 @@ function buildRequest() {
   put(body, "seed", numberField("seed", "Seed"));
   body.algorithm = $("algorithm").value;
   put(body.path, "chord_tol_mm", numberField("chord_tol_mm", "Chord tolerance"));
+  put(body.path, "max_moves", numberField("max_moves", "Move limit"));
   return body;
 }
 
@@ -172,6 +173,9 @@ function applyStatus(st) {
   setSensor("s1", st.s1);
   setSensor("s2", st.s2);
   if (st.knot_count !== undefined) $("knot-count").textContent = st.knot_count;
+  if (st.max_moves !== undefined && st.max_moves !== null) {
+    $("max-moves-used").textContent = `Session ${st.id.slice(0, 8)} runs with a limit of ${st.max_moves} moves.`;
+  }
   if (st.error) showError(`Session ${st.state}: ${st.error}`);
   updateButtons();
 }
@@ -239,6 +243,13 @@ const fmt = (v, digits = 2) => (v === null || v === undefined || Number.isNaN(v)
 function renderResults(d) {
   $("results").hidden = false;
   $("result-state").textContent = `(${d.state}${d.error ? ": " + d.error : ""})`;
+  // A run its fault stopped (e.g. the move limit) keeps the knots it taught: say so, and that they can be kept.
+  const partial = $("result-partial");
+  partial.hidden = !d.partial;
+  partial.textContent = d.partial
+    ? `Partial result: ${d.knots.length} knots kept. The run stopped before the contour's end (${d.error || "a fault"}). ` +
+      "You can save these knots as a program below (marked partial), or raise the move limit and run again."
+    : "";
   const m = d.metrics || {};
   $("metric-n").textContent = m.n ?? d.knots.length;
   $("metric-mse").textContent = fmt(m.mse_mm2);
@@ -466,6 +477,7 @@ async function init() {
   $("algorithm").onchange = showAlgorithmSummary;
   updateButtons();
   try {
+    await loadMeta();  // static/meta.js: selects, ranges and defaults from GET /api/meta
     workpieces = await api("GET", "/api/workpieces");
     $("workpiece_id").replaceChildren(...workpieces.map((w) => {
       const o = document.createElement("option");
@@ -473,8 +485,8 @@ async function init() {
       o.textContent = w.name;
       return o;
     }));
-    fillAlgorithms((await api("GET", "/api/meta")).algorithms);
-    fillDefaults(await api("GET", "/api/sessions/defaults"));
+    fillAlgorithms(META.data.algorithms);  // the one-line summaries under the select
+    fillDefaults(META.data.defaults);
   } catch (e) {
     showError(e.message);
   }
