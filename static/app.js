@@ -26,7 +26,7 @@ class ApiError extends Error {}
 // The one API helper of the page (parts.js and programs.js call it too): a JSON body, or a raw
 // `body` with its `contentType` (a File streams as it is); errors become sentences.
 async function api(method, url, json, { body, contentType } = {}) {
-  const opts = { method, headers: {} };
+  const opts = { method, headers: method === "GET" ? {} : csrfHeaders() };  // auth.js
   if (json !== undefined) {
     opts.headers["Content-Type"] = "application/json";
     opts.body = JSON.stringify(json);
@@ -40,6 +40,7 @@ async function api(method, url, json, { body, contentType } = {}) {
   } catch (e) {
     throw new ApiError(`The server did not answer (${e.message}). Is contour-teach serve running?`);
   }
+  if (res.status === 401) toLogin();  // the login expired or was revoked
   if (res.status === 204) return null;
   let data = null;
   try { data = await res.json(); } catch (_) { /* not JSON: never show a raw body */ }
@@ -64,8 +65,8 @@ function detailText(detail) {
 
 function describeStatus(code) {
   return {
-    400: "Bad request", 404: "Not found", 409: "Not possible now", 410: "Deleted", 413: "Too large",
-    415: "Unsupported file", 422: "Invalid parameter", 429: "Too many sessions", 500: "Server error",
+    400: "Bad request", 401: "Not logged in", 403: "Not allowed", 404: "Not found", 409: "Not possible now", 410: "Deleted", 413: "Too large",
+    415: "Unsupported file", 422: "Invalid parameter", 429: "Too many", 500: "Server error",
     502: "Server unreachable", 503: "Server busy",
   }[code] || `Error ${code}`;
 }
@@ -111,6 +112,7 @@ function buildRequest() {
   put(body, "seed", numberField("seed", "Seed"));
   body.algorithm = $("algorithm").value;
   put(body.path, "chord_tol_mm", numberField("chord_tol_mm", "Chord tolerance"));
+  put(body.path, "max_moves", numberField("max_moves", "Move limit"));
   return body;
 }
 
@@ -171,6 +173,9 @@ function applyStatus(st) {
   setSensor("s1", st.s1);
   setSensor("s2", st.s2);
   if (st.knot_count !== undefined) $("knot-count").textContent = st.knot_count;
+  if (st.max_moves !== undefined && st.max_moves !== null) {
+    $("max-moves-used").textContent = `Session ${st.id.slice(0, 8)} runs with a limit of ${st.max_moves} moves.`;
+  }
   if (st.error) showError(`Session ${st.state}: ${st.error}`);
   updateButtons();
 }
@@ -238,6 +243,13 @@ const fmt = (v, digits = 2) => (v === null || v === undefined || Number.isNaN(v)
 function renderResults(d) {
   $("results").hidden = false;
   $("result-state").textContent = `(${d.state}${d.error ? ": " + d.error : ""})`;
+  // A run its fault stopped (e.g. the move limit) keeps the knots it taught: say so, and that they can be kept.
+  const partial = $("result-partial");
+  partial.hidden = !d.partial;
+  partial.textContent = d.partial
+    ? `Partial result: ${d.knots.length} knots kept. The run stopped before the contour's end (${d.error || "a fault"}). ` +
+      "You can save these knots as a program below (marked partial), or raise the move limit and run again."
+    : "";
   const m = d.metrics || {};
   $("metric-n").textContent = m.n ?? d.knots.length;
   $("metric-mse").textContent = fmt(m.mse_mm2);
@@ -455,6 +467,7 @@ function control(action) {
 }
 
 async function init() {
+  await authReady;  // auth.js: local mode, or logged in (else it went to the login page)
   initViewer();
   $("params").addEventListener("submit", startSession);
   $("btn-pause").onclick = control("pause");
