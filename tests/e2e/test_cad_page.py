@@ -16,7 +16,7 @@ pytestmark = pytest.mark.browser
 def open_page(base_url, browser, problems, pages):
     """The page without its 3D viewer: these tests read the form, the part list and the API, and the
     viewer's software WebGL (its own tests cover it) starves the page's thread on a loaded 2-core box."""
-    page = browser.new_page(viewport={"width": 1400, "height": 1100})
+    page = browser.new_page(bypass_csp=True, viewport={"width": 1400, "height": 1100})
     pages.append(page)
     page.route("**/viser/**", lambda route: route.abort())
     page.on("pageerror", lambda e: problems.append(f"page error: {e}"))

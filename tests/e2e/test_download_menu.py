@@ -21,7 +21,7 @@ def test_download_menu_lists_every_format_and_a_v2_imports(base_url, browser):  
     assert r.status_code == 201, r.text
     pid = r.json()["id"]
     formats = httpx.get(f"{base_url}/api/meta").json()["export_formats"]
-    page = browser.new_page(viewport={"width": 1400, "height": 1000})
+    page = browser.new_page(bypass_csp=True, viewport={"width": 1400, "height": 1000})
     problems: list[str] = []
     page.on("pageerror", lambda e: problems.append(f"page error: {e}"))
     page.goto(base_url + "/")

@@ -14,7 +14,7 @@ pytestmark = pytest.mark.browser
 
 def test_a_tiny_move_limit_gives_a_partial_run_said_in_words(base_url, browser, pages):
     problems: list[str] = []
-    page = browser.new_page(viewport={"width": 1400, "height": 1100})
+    page = browser.new_page(bypass_csp=True, viewport={"width": 1400, "height": 1100})
     pages.append(page)
     # Without the 3D viewer: its software WebGL starves the page's thread on a loaded 2-core box.
     page.route("**/viser/**", lambda route: route.abort())

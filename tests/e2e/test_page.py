@@ -15,6 +15,9 @@ from tests.api_helpers import live_server
 pytestmark = pytest.mark.browser
 
 CHROMIUM = os.environ.get("CONTOUR_TEACH_CHROMIUM", "/usr/bin/chromium")
+# The pages below are opened with bypass_csp=True: Playwright's wait_for_function evaluates its
+# predicate with eval, which the app's CSP (script-src 'self') refuses. test_login_page.py drives
+# the page, its scripts and the 3D view under the real CSP.
 CHROMIUM_ARGS = ["--no-sandbox", "--use-gl=swiftshader", "--enable-unsafe-swiftshader",
                  "--disable-background-networking", "--disable-component-update", "--disable-sync",
                  "--no-first-run"]
@@ -50,7 +53,7 @@ def _image_stats(png: bytes) -> tuple[float, int]:
 
 
 def test_teach_semicircle_in_the_page(base_url, browser):
-    page = browser.new_page(viewport={"width": 1400, "height": 1000})
+    page = browser.new_page(bypass_csp=True, viewport={"width": 1400, "height": 1000})
     problems: list[str] = []
     page.on("pageerror", lambda e: problems.append(f"page error: {e}"))
     page.on("response", lambda r: problems.append(f"{r.status} {r.url}") if r.status >= 400 else None)
@@ -102,7 +105,7 @@ def test_teach_semicircle_in_the_page(base_url, browser):
 
 
 def test_api_errors_appear_in_words(base_url, browser):
-    page = browser.new_page()
+    page = browser.new_page(bypass_csp=True)
     page.goto(base_url + "/")
     page.wait_for_selector("body[data-ready='1']")
     page.fill("#sdd_mm", "9")

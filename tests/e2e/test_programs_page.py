@@ -40,7 +40,7 @@ def expect_error(page, *words):
 
 
 def test_save_list_rename_download_playback_import_delete(base_url, browser, tmp_path):  # noqa: F811
-    page = browser.new_page(viewport={"width": 1400, "height": 1000})
+    page = browser.new_page(bypass_csp=True, viewport={"width": 1400, "height": 1000})
     problems: list[str] = []
     expected_refusals: list[str] = []  # URLs this test provokes a 4xx from on purpose
     page.on("pageerror", lambda e: problems.append(f"page error: {e}"))
@@ -179,7 +179,7 @@ def test_save_list_rename_download_playback_import_delete(base_url, browser, tmp
 
 def test_list_pages_and_save_refusal_in_words(base_url, browser):  # noqa: F811
     """Past one page the pager moves through `total`; a Save the API refuses says why."""
-    page = browser.new_page(viewport={"width": 1400, "height": 1000})
+    page = browser.new_page(bypass_csp=True, viewport={"width": 1400, "height": 1000})
     page.goto(base_url + "/")
     page.wait_for_selector("body[data-programs-ready='1']")
     doc = {"format": "contour-teach/path@1",

@@ -11,7 +11,7 @@ pytestmark = pytest.mark.browser
 
 
 def test_a_study_watched_to_the_end_with_its_heatmap(base_url, browser, tmp_path):  # noqa: F811
-    page = browser.new_page(viewport={"width": 1400, "height": 1600})
+    page = browser.new_page(bypass_csp=True, viewport={"width": 1400, "height": 1600})
     problems: list[str] = []
     page.on("pageerror", lambda e: problems.append(f"page error: {e}"))
     page.on("response", lambda r: problems.append(f"{r.status} {r.url}") if r.status >= 400 else None)

@@ -37,7 +37,7 @@ def pages(browser):
 
 
 def open_page(base_url, browser, problems, pages):
-    page = browser.new_page(viewport={"width": 1400, "height": 1100})
+    page = browser.new_page(bypass_csp=True, viewport={"width": 1400, "height": 1100})
     pages.append(page)
     page.on("pageerror", lambda e: problems.append(f"page error: {e}"))
     page.on("response", lambda r: problems.append(f"{r.status} {r.url}") if r.status >= 400 else None)
