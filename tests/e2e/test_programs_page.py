@@ -168,12 +168,13 @@ def test_save_list_rename_download_playback_import_delete(base_url, browser, tmp
     page.once("dialog", lambda d: d.dismiss())
     again.locator("button.delete").click()
     page.wait_for_timeout(300)
-    assert rows(page).count() == 2
+    assert rows(page).count() == 3  # the taught program, the JSON import and the V+ import
     page.once("dialog", lambda d: d.accept())
     again.locator("button.delete").click()
-    wait_rows(page, 1)
+    wait_rows(page, 2)
     assert page.locator(f"#program-list tr[data-id='{program_id}']").count() == 1
-    assert httpx.get(f"{base_url}/api/programs").json()["total"] == 1
+    assert again.count() == 0
+    assert httpx.get(f"{base_url}/api/programs").json()["total"] == 2
     assert not problems, problems
 
 
