@@ -67,9 +67,10 @@ async function choose(id) {
 
 function onPartChanged() {
   const w = workpieces.find((p) => p.id === $("workpiece_id").value);
-  // A new part: its own line (empty start/end/yaw) and, for an upload, its own length.
+  // A new part: its own line (empty start/end/yaw) and its own length, a built-in's too (else an
+  // upload's length would stay in the form and cut the built-in's line short).
   ["start_x_mm", "start_y_mm", "end_x_mm", "end_y_mm", "yaw_deg"].forEach((id) => { $(id).value = ""; });
-  if (w && w.kind === "upload") $("length_mm").value = w.length_mm.toFixed(1);
+  if (w) $("length_mm").value = w.length_mm.toFixed(1);
   renderParts();
   updatePlaceholders();
   preview();
