@@ -231,13 +231,14 @@ function upload() {
       return;
     }
     const warn = data.warnings && data.warnings.length ? ` Warnings: ${data.warnings.join("; ")}.` : "";
-    status.textContent = `Uploaded ${data.name}: ${data.faces.toLocaleString()} faces.${warn}`;
+    // Said once the part is listed and chosen (as placing again does): never beside the previous part.
     try {
       await loadParts(data.id);
       onPartChanged();
     } catch (e) {
       showError(e.message);
     }
+    status.textContent = `Uploaded ${data.name}: ${data.faces.toLocaleString()} faces.${warn}`;
   };
   xhr.send(form);
 }
