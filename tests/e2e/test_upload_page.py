@@ -95,6 +95,9 @@ def test_upload_choose_type_a_line_and_teach(base_url, browser, pages):
     assert max(z) == pytest.approx(30.0, abs=1e-6) and min(z) == pytest.approx(20.0, abs=1e-6)
     if SHOTS:
         page.screenshot(path=os.path.join(SHOTS, "upload-taught.png"), full_page=True)
+    # back to a built-in: its own line length, not the upload's 60 mm
+    page.select_option("#workpiece_id", "semicircle")
+    assert page.input_value("#length_mm") == "80.0"
     # delete it from the list: gone from the select, the page says so
     row.locator("button.delete").click()
     page.wait_for_function(f"!document.querySelector(\"#workpiece_id option[value='{wid}']\")")
