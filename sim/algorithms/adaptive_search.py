@@ -43,6 +43,7 @@ WALL_SLOPE, WALL_GAP_MM = 2.0, 0.25  # steeper than this between two knots: stat
 # Intervals are split a little off their middle: parts drawn with round dimensions put faces at round
 # coordinates, and a station exactly on a vertical face reads either side of it.
 SPLIT_FRACTION = 0.5 - 0.0123  # of chord_tol, for the curvature rule
+REACH_RES_MM = 0.25  # where the surface comes into the discs' reach is found to this spacing
 
 
 class AdaptiveSearch:
@@ -310,25 +311,48 @@ class AdaptiveSearch:
         return lo
 
     def _predict(self, s: float) -> float | None:
-        """The surface height at s from the measured stations nearest before it (quadratic through three
-        when they are spread, else the line through two); from those after it when none are before."""
+        """The surface height at s from the measured stations nearest it (see _basis)."""
+        fit = self._fit(s)
+        return None if fit is None else fit[0]
+
+    def _basis(self, s: float) -> list[tuple[float, float]]:
+        """The measured stations (s, h) the contour at s is predicted from: the three nearest before it when
+        they are spread, else the two; with fewer than three before it and some after it (measured ahead,
+        out of order), the three nearest on both sides; from those after it when none are before."""
         pts = self.terrain.measured_points()
         before = [p for p in pts if p[0] < s - 1e-3]  # keys are rounded to 1e-4
-        side = before if before else [p for p in pts if p[0] > s + 1e-3][:3][::-1]
-        if not side:
-            return None
-        if len(side) == 1:
-            return side[-1][1]
-        (s1, h1), (s2, h2) = side[-2], side[-1]
-        if abs(s2 - s1) < 1e-6:
-            return h2
-        line = h2 + (h2 - h1) / (s2 - s1) * (s - s2)
+        after = [p for p in pts if p[0] > s + 1e-3]
+        if len(before) < 3 and before and after:
+            near = sorted(sorted(before[-2:] + after[:2], key=lambda p: abs(p[0] - s))[:3])
+            if len({p[0] for p in near}) == 3 and near[0][0] < s < near[-1][0]:
+                return near
+        side = before if before else after[:3][::-1]
         if len(side) >= 3:
-            s0, h0 = side[-3]
+            (s0, _), (s1, _), (s2, _) = side[-3:]
             if abs(s1 - s0) >= 0.5 and abs(s2 - s1) >= 0.5 and abs(s - s2) <= 2.0 * abs(s2 - s0):
-                d2 = 2.0 * ((h2 - h1) / (s2 - s1) - (h1 - h0) / (s1 - s0)) / (s2 - s0)
-                return line + 0.5 * d2 * (s - s2) * (s - s1)
-        return line
+                return side[-3:]
+        return side[-2:]
+
+    def _fit(self, s: float) -> tuple[float, float] | None:
+        """(height, slope) of the predicted contour at s (None where nothing is measured)."""
+        basis = self._basis(s)
+        if not basis:
+            return None
+        return _curve_at(basis, s)
+
+    def _miss(self, s: float, h: float) -> float | None:
+        """How far the point (s, h) lies from the contour predicted at s, across that contour (in the plane
+        of s and height: a steep flank the prediction follows misses in height by its slope times this)."""
+        basis = self._basis(s)
+        if not basis:
+            return None
+        circle = _circle_through(basis) if len(basis) == 3 else None
+        pred, slope = _curve_at(basis, s)
+        if circle is not None:
+            cx, cy, r = circle
+            if (h - cy) * (basis[-1][1] - cy) > 0.0:  # on the branch the stations lie on
+                return abs(math.hypot(s - cx, h - cy) - r)
+        return abs(h - pred) / math.sqrt(1.0 + slope * slope)
 
     def _station(self, s: float, retry: bool = False) -> Generator[Move, Observation, float | None]:
         """Go to station s, choose sensor 2's side and search; the knot's z (None: unmeasured).
@@ -389,23 +413,41 @@ class AdaptiveSearch:
         if b - a <= max(self.tol, 0.05) * 2.0:
             return False
         za, zb = self._results[round(a, 4)], self._results[round(b, 4)]
-        if (za is None) != (zb is None):
-            return True  # where the surface comes into reach or leaves it
+        if (za is None) != (zb is None):  # where the surface comes into reach or leaves it
+            return b - a > REACH_RES_MM
         if za is None:
             return False
-        pred = self._predict(b)
-        if pred is None:
+        miss = self._miss(b, zb - self._r1)
+        if miss is None:
             return False
-        hb = zb - self._r1
         if abs(zb - za) > WALL_SLOPE * (b - a) and b - a > WALL_GAP_MM and \
-                abs(hb - pred) > self.k.chord_tol_mm + 3 * self._read_sigma:
+                miss > self.k.chord_tol_mm + 3 * self._read_sigma:
+            if DEBUG: print("split wall", a, b, miss)
             return True  # a wall that bends: its top or foot is a corner the polyline must not cut
-        pts = [(q, z) for q, z in self._recorded if z is not None]
-        slope = 0.0
-        if len(pts) >= 1:
-            slope = (hb - (pts[-1][1] - self._r1)) / max(b - pts[-1][0], 1e-9)
         # The knots' own heights are within search_tol of the surface: a miss that small is no bend.
-        return abs(hb - pred) / math.sqrt(1.0 + slope * slope) > self.k.chord_tol_mm + 1.5 * self.tol + 3 * self._read_sigma
+        if miss > self.k.chord_tol_mm + 1.5 * self.tol + 3 * self._read_sigma:
+            if DEBUG: print("split curv", a, b, miss)
+            return True
+        # Predicted well, but bent too much for one chord: its sagitta on the circle through the station
+        # before a, a and b (not across a face already found: a corner at a is no chord error).
+        sag = self._sagitta(a, b)
+        if DEBUG and sag > self.k.chord_tol_mm: print("split sag", a, b, sag)
+        return sag > self.k.chord_tol_mm
+
+    def _sagitta(self, a: float, b: float) -> float:
+        pts = self.terrain.measured_points()
+        keys = [q for q, _ in pts]
+        ka, kb = round(a, 4), round(b, 4)
+        if ka not in keys or kb not in keys:
+            return 0.0
+        ia = keys.index(ka)
+        if ia == 0 or a - pts[ia - 1][0] <= WALL_GAP_MM:
+            return 0.0
+        circle = _circle_through([pts[ia - 1], pts[ia], pts[keys.index(kb)]])
+        if circle is None:
+            return 0.0
+        r, half = circle[2], 0.5 * math.dist(pts[ia], pts[keys.index(kb)])
+        return r if half >= r else r - math.sqrt(r * r - half * half)
 
     def _is_cliff(self, a: float, b: float) -> bool:
         """a measured, b out of reach, and what b's search read puts its surface deeper below a's than
@@ -421,9 +463,11 @@ class AdaptiveSearch:
         yield from self._station(b, retry=depth > 0)
         if depth < 12 and self._needs_split(a, b):
             m = a + SPLIT_FRACTION * (b - a)
-            if self._results[round(a, 4)] is None and self._results[round(b, 4)] is not None:
-                # Coming into reach (a wall's foot, the far side of a cliff): whether m is in reach depends
-                # on the ground one face radius ahead of it; measure that first, to record later.
+            za, zb = self._results[round(a, 4)], self._results[round(b, 4)]
+            if (za is None and zb is not None) or (za is not None and zb is None and not self._is_cliff(a, b)):
+                # Coming into reach (a wall's foot, the far side of a cliff) or leaving it (the far flank):
+                # whether m is in reach depends on the ground one face radius ahead of it; search that
+                # first (to record later, or for the bounds its reads give).
                 x, reach = b, min(m + self.k.face_radius_mm + 1.0, self.k.end_mm)
                 while x < reach:
                     known = [q for q, _ in self.terrain.measured_points() if x < q <= x + FIRST_SPACING_MM]
@@ -442,19 +486,26 @@ class AdaptiveSearch:
             yield from self._record(b)
 
     def _next_spacing(self) -> float:
-        """Spacing from the curvature of the last knots: the chord's sagitta within chord_tol."""
+        """Spacing from the curvature of the last knots: the next station where the chord from the last one
+        has a sagitta of SPACING_SAFETY x chord_tol on the circle through the last three (so a steepening
+        flank gets closer stations in s, its arc length spaced alike)."""
         pts = [(q, z - self._r1) for q, z in self._recorded if z is not None][-3:]
-        if len(pts) < 3:
+        if len(pts) < 3 or pts[1][0] - pts[0][0] < 1e-6 or pts[2][0] - pts[1][0] < 1e-6:
             return FIRST_SPACING_MM
-        (s0, h0), (s1, h1), (s2, h2) = pts
-        if s1 - s0 < 1e-6 or s2 - s1 < 1e-6:
-            return FIRST_SPACING_MM
-        d1 = (h2 - h1) / (s2 - s1)
-        d2 = 2.0 * (d1 - (h1 - h0) / (s1 - s0)) / (s2 - s0)
-        kappa = abs(d2) / (1.0 + d1 * d1) ** 1.5
-        chord = math.sqrt(8.0 * SPACING_SAFETY * self.k.chord_tol_mm / max(kappa, 1e-9))
-        spacing = chord / math.sqrt(1.0 + d1 * d1)
-        last = s2 - s1
+        last = pts[2][0] - pts[1][0]
+        circle = _circle_through(pts)
+        spacing = MAX_SPACING_MM
+        if circle is not None:
+            cx, cy, r = circle
+            sag = min(SPACING_SAFETY * self.k.chord_tol_mm, r)
+            chord = 2.0 * math.sqrt(max(r * r - (r - sag) ** 2, 0.0))
+            turn = 2.0 * math.asin(min(1.0, chord / (2.0 * r)))
+            t1 = math.atan2(pts[1][1] - cy, pts[1][0] - cx)
+            t2 = math.atan2(pts[2][1] - cy, pts[2][0] - cx)
+            way = 1.0 if math.remainder(t2 - t1, 2.0 * math.pi) > 0.0 else -1.0
+            # Along the arc from the last knot; past the arc's farthest s (a vertical tangent) no further.
+            angles = [t2 + way * turn * f for f in (0.25, 0.5, 0.75, 1.0)]
+            spacing = max(cx + r * math.cos(a) for a in angles) - pts[2][0]
         return max(0.2, min(MAX_SPACING_MM, spacing, 2.0 * max(last, 0.5)))
 
     def _run(self) -> Generator[Move, Observation, None]:
@@ -483,3 +534,48 @@ class AdaptiveSearch:
             yield from self._interval(a, b)
         while True:
             yield Move("end", 0.0, 0.0, record=False)
+
+
+def _circle_through(pts: list[tuple[float, float]]) -> tuple[float, float, float] | None:
+    """(centre s, centre h, radius) of the circle through three points (s, h); None if they are (nearly)
+    on a line."""
+    (x1, y1), (x2, y2), (x3, y3) = pts
+    d = 2.0 * (x1 * (y2 - y3) + x2 * (y3 - y1) + x3 * (y1 - y2))
+    span = max(math.dist(pts[0], pts[2]), 1e-9)
+    if abs(d) < 1e-6 * span * span:
+        return None
+    n1, n2, n3 = x1 * x1 + y1 * y1, x2 * x2 + y2 * y2, x3 * x3 + y3 * y3
+    cx = (n1 * (y2 - y3) + n2 * (y3 - y1) + n3 * (y1 - y2)) / d
+    cy = (n1 * (x3 - x2) + n2 * (x1 - x3) + n3 * (x2 - x1)) / d
+    return cx, cy, math.hypot(x1 - cx, y1 - cy)
+
+
+def _curve_at(basis: list[tuple[float, float]], s: float) -> tuple[float, float]:
+    """(height, slope) at s of the contour through the basis points: the circle through three (the
+    geometric fit: a steep flank is a circle, not a parabola in s) where it spans s, else the quadratic;
+    the line through two; the level of one."""
+    if len(basis) == 1:
+        return basis[0][1], 0.0
+    if len(basis) == 2:
+        (s1, h1), (s2, h2) = basis
+        k = (h2 - h1) / (s2 - s1) if abs(s2 - s1) > 1e-6 else 0.0
+        return h2 + k * (s - s2), k
+    circle = _circle_through(basis)
+    if circle is not None:
+        cx, cy, r = circle
+        u = s - cx
+        if abs(u) < r * (1.0 - 1e-6):
+            side = 1.0 if basis[-1][1] >= cy else -1.0
+            w = side * math.sqrt(r * r - u * u)
+            return cy + w, -u / w
+    return _quadratic_at(basis, s)
+
+
+def _quadratic_at(pts: list[tuple[float, float]], s: float) -> tuple[float, float]:
+    """(height, slope) at s of the quadratic through three points (s, h) with distinct s."""
+    (s0, h0), (s1, h1), (s2, h2) = pts
+    k01, k12 = (h1 - h0) / (s1 - s0), (h2 - h1) / (s2 - s1)
+    d2 = 2.0 * (k12 - k01) / (s2 - s0)  # the second derivative
+    h = h2 + k12 * (s - s2) + 0.5 * d2 * (s - s2) * (s - s1)
+    slope = k12 + 0.5 * d2 * (2.0 * s - s1 - s2)
+    return h, slope

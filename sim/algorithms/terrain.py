@@ -15,6 +15,10 @@ import bisect
 import math
 
 INTERP_GAP_MM = 2.5  # up to this spacing the surface between two points is taken as the line between them
+# Between two stations sensor 1 measured, up to this far apart, the surface is taken as the line between
+# them plus the curvature allowance: the stations were spaced (and split) so that the contour keeps
+# within the chord tolerance of that line.
+MEASURED_GAP_MM = 5.5
 WINDOW_MM = 6.0
 FACE_SLOPE = 3.0  # steeper than this between two knots (72 deg) is a face, not a curve
 MAX_SAG_MM = 0.5
@@ -127,7 +131,7 @@ class Terrain:
             return math.inf
         (s0, h0), (s1, h1) = pts[i - 1], pts[i]
         gap = s1 - s0
-        if gap > INTERP_GAP_MM or gap <= 0.0:
+        if gap > MEASURED_GAP_MM or gap <= 0.0:
             return math.inf
         return h0 + (x - s0) / gap * (h1 - h0) + self.allowance_mm + self._sag(x, gap)
 
