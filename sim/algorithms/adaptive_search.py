@@ -59,6 +59,10 @@ class AdaptiveSearch:
     def __init__(self, setup: Setup):
         self.k = setup
         self.tol = setup.search_tol_mm
+        # The knot is the bracket's on end, half a bracket below the switching height on average. A noisy
+        # switch's errors average out along the path, and that half bracket would remain as a bias of the
+        # mean: its bracket is narrowed to half the tolerance (an ideal switch's to the tolerance).
+        self._bracket_mm = self.tol * (0.5 if setup.repeat_sigma_frac > 0.0 else 1.0)
         sigma3 = 3.0 * setup.repeat_sigma_frac
         self._r1, self._r2 = setup.sr_mm, setup.sr_mm - setup.sdd_mm
         self._near = 1.0 - sigma3  # an off read: farther than this fraction of the switching distance
@@ -73,6 +77,7 @@ class AdaptiveSearch:
         self._prev_s1 = False
         self._s2_reads: dict[tuple[float, int], list[tuple[float, bool]]] = {}
         self._results: dict[float, float | None] = {}  # station -> TCP z of its knot (None: unmeasured)
+        self._blocked: dict[float, float] = {}  # station out of reach -> the TCP z its discs held it at
         self._recorded: list[tuple[float, float | None]] = []
         self._spacing = FIRST_SPACING_MM
         self._lift = 1.0  # how far above the predicted height a station's search starts
@@ -271,7 +276,8 @@ class AdaptiveSearch:
                     lo = None
                 if lo is None:  # gallop down (never below the floor)
                     target = max(z - step, floor)
-                    if start_z is not None and hi is not None and z > start_z + self.tol:
+                    to_start = start_z is not None and hi is not None and z > start_z + self.tol
+                    if to_start:
                         # Held up on the way here: straight to the start, as far as the floor allows; the
                         # start is kept until reached (each read off lowers the floor), so the bracket
                         # is opened around the prediction rather than galloped into from far above.
@@ -285,14 +291,16 @@ class AdaptiveSearch:
                             print("blocked", s, z, floor, [(round(x, 2), round(t.upper(x), 2)) for x in
                                                            (s - r, s - r / 2, s, s + r / 2, s + r)],
                                   [(k, round(t._u[k], 2)) for k in t._xs if abs(k - s) < 7])
+                        self._blocked[round(s, 4)] = z
                         return None  # the discs need this height: S1 cannot reach the surface here
                     yield from self._move(up=target - z)
                     # Sensor 1 leading (sensor 2 aside) overshoots its switching height by at most one
                     # step: a wall beside the beam up to SR - clearance - step stays clear of its disc.
                     cap = MAX_DOWN_STEP_MM if self._bearing(self.obs) == LEAD else ASIDE_DOWN_STEP_MM
-                    step = min(2.0 * step, cap)
+                    if not to_start:  # from the start the first step is the prediction's own width
+                        step = min(2.0 * step, cap)
                     continue
-            if hi - lo <= self.tol + 1e-9:
+            if hi - lo <= self._bracket_mm + 1e-9:
                 break
             mid = 0.5 * (lo + hi)
             if self.obs.s1 and hysteretic:
@@ -362,6 +370,8 @@ class AdaptiveSearch:
         key = round(s, 4)
         if key in self._results and not (retry and self._results[key] is None):
             return self._results[key]
+        if key in self._blocked and self._floor(s, self._bearing(self.obs)) >= self._blocked[key] - 1e-6:
+            return None  # what is known around it has not lowered the height its discs need there
         pred = self._predict(s)
         z_start = self.obs.z_mm if pred is None else pred + self._r1 + self._lift
         yield from self._goto(s, z_start)
@@ -373,6 +383,7 @@ class AdaptiveSearch:
             if pred is not None:
                 err = abs(lo - self._r1 - pred)
                 self._lift = min(4.0, max(0.5 * self.tol, err, 2 * self._read_sigma))
+                if DEBUG: print("station", round(s, 3), "pred", round(pred, 4), "lo", round(lo - self._r1, 4), "mid", round(self._bracket_mid - self._r1, 4), "lift", self._lift)
         self._results[key] = lo
         return lo
 
