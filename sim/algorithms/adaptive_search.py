@@ -11,9 +11,11 @@ wherever its face can be brought to SR above the surface with the clearance kept
 - sensor 2 leads (a guard over the ground ahead) or is turned behind with J4 (over ground already
   measured) when leading would drive it into a rising wall; when the guard sees a wall it cannot
   clear, the tool climbs in place until it can;
-- stations are spaced by the contour: a station whose height the last knots did not predict within
-  chord_tol_mm is halved until they do (or the stations are search_tol_mm apart), which also finds
-  edges, cliffs and the first and last measurable stations; on flat ground the spacing doubles;
+- stations are spaced by the contour: the next one where the chord along the circle through the last
+  three knots has a sagitta within chord_tol_mm; a station that lies off the circle the knots predicted
+  (measured across it, not in height) or whose chord bends too much is halved until it does not (or the
+  stations are search_tol_mm apart), which also finds edges and cliffs; where the surface comes into or
+  leaves the discs' reach is found to REACH_RES_MM; on flat ground the spacing doubles;
 - a station the tool cannot reach with the clearance kept (one face radius past a deep cliff, the
   first millimetre of the paper's semicircle) is recorded as an unmeasured knot with its bound.
 Knots are recorded in order along the line; a station measured out of order is revisited to record it.
@@ -27,8 +29,6 @@ from typing import Generator
 from sim.algorithms.base import Move, Observation, Setup
 from sim.algorithms.terrain import Terrain
 
-import os
-DEBUG = bool(os.environ.get("ADAPTIVE_DEBUG"))
 MARGIN_MM = 0.15  # kept on top of the clearance over the highest the surface may be
 MIN_HOP_MM = 0.3  # the shortest forward hop on the way to a station
 LEAD, ASIDE = 0, 90  # sensor 2's bearings about sensor 1 [deg]: guarding the ground ahead, or beside the line
@@ -37,7 +37,9 @@ FIRST_SPACING_MM = 2.0
 MAX_DOWN_STEP_MM = 12.0  # with sensor 2 leading, guarding the ground ahead
 ASIDE_DOWN_STEP_MM = 1.75  # with sensor 1 leading: walls up to 12 mm beside its beam are met, never hit
 GUARD_TOL_MM = 0.5  # sensor 2's switching height ahead is bracketed this finely when it bounds the descent
-SPACING_SAFETY = 0.7
+# Stations are planned to a sagitta of this fraction of chord_tol (the rest is the knots' own bracket);
+# a noisy switch's knots also scatter by its read noise, so its stations keep the larger margin.
+SPACING_SAFETY, NOISY_SPACING_SAFETY = 0.8, 0.7
 CLIFF_MARGIN_MM = 0.35  # past a cliff's face radius, so its disc clears the edge
 WALL_SLOPE, WALL_GAP_MM = 2.0, 0.25  # steeper than this between two knots: stations this close
 # Intervals are split a little off their middle: parts drawn with round dimensions put faces at round
@@ -63,6 +65,7 @@ class AdaptiveSearch:
         # switch's errors average out along the path, and that half bracket would remain as a bias of the
         # mean: its bracket is narrowed to half the tolerance (an ideal switch's to the tolerance).
         self._bracket_mm = self.tol * (0.5 if setup.repeat_sigma_frac > 0.0 else 1.0)
+        self._spacing_safety = NOISY_SPACING_SAFETY if setup.repeat_sigma_frac > 0.0 else SPACING_SAFETY
         sigma3 = 3.0 * setup.repeat_sigma_frac
         self._r1, self._r2 = setup.sr_mm, setup.sr_mm - setup.sdd_mm
         self._near = 1.0 - sigma3  # an off read: farther than this fraction of the switching distance
@@ -270,6 +273,12 @@ class AdaptiveSearch:
                     yield from self._move(up=max(hi, z) + self._reset_mm - z)
                     step = 4 * self.tol
                     continue
+                if not hysteretic and hi - lo > 2.0 * step:
+                    # On at the start, read off last far above it (on the way down): the surface is a little
+                    # higher than predicted. Climb by the prediction's width rather than bisect that span.
+                    yield from self._move(up=step)
+                    step = min(2.0 * step, 4.0)
+                    continue
             else:
                 hi = z
                 if lo is not None and lo >= hi:
@@ -285,12 +294,6 @@ class AdaptiveSearch:
                         if target <= start_z + 1e-9:
                             start_z = None
                     if target >= z - 1e-6:
-                        if DEBUG:
-                            t = self.terrain
-                            r = self.k.face_radius_mm
-                            print("blocked", s, z, floor, [(round(x, 2), round(t.upper(x), 2)) for x in
-                                                           (s - r, s - r / 2, s, s + r / 2, s + r)],
-                                  [(k, round(t._u[k], 2)) for k in t._xs if abs(k - s) < 7])
                         self._blocked[round(s, 4)] = z
                         return None  # the discs need this height: S1 cannot reach the surface here
                     yield from self._move(up=target - z)
@@ -383,7 +386,6 @@ class AdaptiveSearch:
             if pred is not None:
                 err = abs(lo - self._r1 - pred)
                 self._lift = min(4.0, max(0.5 * self.tol, err, 2 * self._read_sigma))
-                if DEBUG: print("station", round(s, 3), "pred", round(pred, 4), "lo", round(lo - self._r1, 4), "mid", round(self._bracket_mid - self._r1, 4), "lift", self._lift)
         self._results[key] = lo
         return lo
 
@@ -421,6 +423,7 @@ class AdaptiveSearch:
             yield from self._turn_to(ASIDE)
 
     def _needs_split(self, a: float, b: float) -> bool:
+        """Whether the chord from station a to station b (both searched) needs a station between them."""
         if b - a <= max(self.tol, 0.05) * 2.0:
             return False
         za, zb = self._results[round(a, 4)], self._results[round(b, 4)]
@@ -433,19 +436,18 @@ class AdaptiveSearch:
             return False
         if abs(zb - za) > WALL_SLOPE * (b - a) and b - a > WALL_GAP_MM and \
                 miss > self.k.chord_tol_mm + 3 * self._read_sigma:
-            if DEBUG: print("split wall", a, b, miss)
             return True  # a wall that bends: its top or foot is a corner the polyline must not cut
         # The knots' own heights are within search_tol of the surface: a miss that small is no bend.
         if miss > self.k.chord_tol_mm + 1.5 * self.tol + 3 * self._read_sigma:
-            if DEBUG: print("split curv", a, b, miss)
             return True
         # Predicted well, but bent too much for one chord: its sagitta on the circle through the station
         # before a, a and b (not across a face already found: a corner at a is no chord error).
         sag = self._sagitta(a, b)
-        if DEBUG and sag > self.k.chord_tol_mm: print("split sag", a, b, sag)
         return sag > self.k.chord_tol_mm
 
     def _sagitta(self, a: float, b: float) -> float:
+        """How far the contour bends away from the chord a-b: its sagitta on the circle through the measured
+        station before a, a and b (0 when a and that station are a face's two sides, found by splitting)."""
         pts = self.terrain.measured_points()
         keys = [q for q, _ in pts]
         ka, kb = round(a, 4), round(b, 4)
@@ -498,7 +500,7 @@ class AdaptiveSearch:
 
     def _next_spacing(self) -> float:
         """Spacing from the curvature of the last knots: the next station where the chord from the last one
-        has a sagitta of SPACING_SAFETY x chord_tol on the circle through the last three (so a steepening
+        has a sagitta of SPACING_SAFETY (noisy: NOISY_SPACING_SAFETY) x chord_tol on the circle through the last three (so a steepening
         flank gets closer stations in s, its arc length spaced alike)."""
         pts = [(q, z - self._r1) for q, z in self._recorded if z is not None][-3:]
         if len(pts) < 3 or pts[1][0] - pts[0][0] < 1e-6 or pts[2][0] - pts[1][0] < 1e-6:
@@ -508,7 +510,7 @@ class AdaptiveSearch:
         spacing = MAX_SPACING_MM
         if circle is not None:
             cx, cy, r = circle
-            sag = min(SPACING_SAFETY * self.k.chord_tol_mm, r)
+            sag = min(self._spacing_safety * self.k.chord_tol_mm, r)
             chord = 2.0 * math.sqrt(max(r * r - (r - sag) ** 2, 0.0))
             turn = 2.0 * math.asin(min(1.0, chord / (2.0 * r)))
             t1 = math.atan2(pts[1][1] - cy, pts[1][0] - cx)
