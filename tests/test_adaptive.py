@@ -42,6 +42,35 @@ def test_ideal_switches_reach_the_goals(part_id):
             assert k["bound_max_mm"] - k["bound_min_mm"] <= TeachConfig().path.search_tol_mm + 1e-6
 
 
+def test_semicircle_taught_within_twice_table1s_simulated_time():
+    """The issue's time goal, both runs simulated here (simulated seconds, not the machine's: deterministic)."""
+    table1 = TeachSession(TeachConfig.from_dict({"algorithm": "dual_sensor"})).run()
+    _, adaptive = teach("semicircle")
+    assert adaptive["fault"] is None
+    assert adaptive["sim_time_s"] <= 2.0 * table1["sim_time_s"], (adaptive["sim_time_s"], table1["sim_time_s"])
+
+
+def test_stations_are_predicted_from_the_circle_through_the_last_three():
+    """On a circle the prediction is exact in height and slope, also where the flank is steep (a parabola
+    in s is not); a point off the circle misses by its distance across it."""
+    from sim.algorithms.adaptive_search import _circle_through, _curve_at
+
+    r, cx, cy = 40.0, 40.0, 0.0
+    arc = [(s, cy + np.sqrt(r * r - (s - cx) ** 2)) for s in (2.0, 3.0, 4.5)]
+    assert np.allclose(_circle_through(arc), (cx, cy, r))
+    h, slope = _curve_at(arc, 6.0)
+    assert h == pytest.approx(np.sqrt(r * r - 34.0 ** 2)) and slope == pytest.approx(34.0 / np.sqrt(r * r - 34.0 ** 2))
+    assert _circle_through([(0.0, 1.0), (1.0, 1.0), (2.0, 1.0)]) is None  # a line: predicted by the line
+    algo = AdaptiveSearch(Setup.of(TeachConfig()))
+    for s, h in arc:
+        algo.terrain.add_measured(s, h)
+    # 0.2 mm outside the circle along its radius near s = 6: the miss is 0.2, though the height is 0.38 off.
+    ux, uy = (6.0 - cx) / r, np.sqrt(r * r - 34.0 ** 2) / r
+    p = (cx + (r + 0.2) * ux, cy + (r + 0.2) * uy)
+    assert algo._miss(p[0], p[1]) == pytest.approx(0.2, abs=1e-6)
+    assert abs(p[1] - algo._predict(p[0])) > 1.5 * 0.2
+
+
 def test_deep_cliff_is_flagged_past_its_edge_and_measured_soon_after():
     session, doc = teach(DEEP_CLIFF)
     assert doc["fault"] is None
