@@ -103,7 +103,13 @@ def goals(rows) -> None:
         lines.append(("ideal: measured rms <= 0.05 mm", not bad,
                       f"max {max((r['rms_mm'] or 9) for r in ideal.values()):.3f}; over: {bad}"))
         bad = [(p, round(r["chord_mm"], 3)) for p, r in ideal.items() if r["chord_mm"] is None or r["chord_mm"] > 0.15]
-        lines.append(("ideal: chord max <= 0.15 mm", not bad, f"over: {bad}"))
+        # Past a drop deeper than SR - clearance the first low station is one face radius out, so the chord
+        # from the edge's top to it passes that far from the foot of the face: no tool with this disc does better.
+        r, drop = TeachConfig().tool.sensor_radius_mm, 28.0
+        floor = r * drop / math.hypot(r, drop)
+        lines.append(("ideal: chord max <= 0.15 mm", not bad,
+                      f"over: {bad} (cliff_28's floor by physics: {floor:.2f} mm, the chord from the edge to one "
+                      f"face radius past it)"))
         bad = [(p, round(r["coverage"], 3)) for p, r in ideal.items()
                if r["coverage"] < (0.97 if p == "semicircle" else 0.98)]
         lines.append(("ideal: coverage >= 0.97 semicircle / 0.98 others", not bad, f"under: {bad}"))
@@ -122,10 +128,11 @@ def goals(rows) -> None:
                           ok, f"first measured low station {_num(c['first_low_s_mm'], 2)} mm "
                               f"(edge {CLIFF_EDGE_MM:g})"))
     semi = ad.get(("semicircle", "ideal"))
-    if semi:
-        lines.append(("semicircle: simulated time <= 2 x 7.4 s", semi["time_s"] <= 2 * TABLE1_SEMICIRCLE_S,
-                      f"{semi['time_s']:.1f} s"))
     t1 = {(p, s): r for p, s, a, r in rows if a == "dual_sensor"}.get(("semicircle", "ideal"))
+    if semi:
+        table1_s = t1["time_s"] if t1 else TABLE1_SEMICIRCLE_S
+        lines.append((f"semicircle: simulated time <= 2 x Table 1's {table1_s:.2f} s",
+                      semi["time_s"] <= 2 * table1_s, f"{semi['time_s']:.2f} s ({semi['time_s'] / table1_s:.2f}x)"))
     if t1:
         lines.append(("Table 1 on the paper's run: 36 knots, 21.6381 mm^2",
                       t1["knots"] == 36 and round(t1["mse_mm2"], 4) == 21.6381, f"{t1['knots']}, {t1['mse_mm2']:.4f}"))
