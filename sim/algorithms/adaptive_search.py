@@ -35,17 +35,21 @@ LEAD, ASIDE = 0, 90  # sensor 2's bearings about sensor 1 [deg]: guarding the gr
 MAX_SPACING_MM = 5.0
 FIRST_SPACING_MM = 2.0
 MAX_DOWN_STEP_MM = 12.0  # with sensor 2 leading, guarding the ground ahead
-ASIDE_DOWN_STEP_MM = 1.75  # with sensor 1 leading: walls up to 12 mm beside its beam are met, never hit
+ASIDE_DOWN_STEP_MM = 1.75  # with sensor 1 leading (never more than WALL_BESIDE_MM allows)
+# With sensor 1 leading, a descent from an off read overshoots its switching height by at most the step:
+# a wall beside the beam (under the disc, unseen) up to this height stays clear of the disc.
+WALL_BESIDE_MM = 12.0
 GUARD_TOL_MM = 0.5  # sensor 2's switching height ahead is bracketed this finely when it bounds the descent
 # Stations are planned to a sagitta of this fraction of chord_tol (the rest is the knots' own bracket);
 # a noisy switch's knots also scatter by its read noise, so its stations keep the larger margin.
 SPACING_SAFETY, NOISY_SPACING_SAFETY = 0.8, 0.7
 CLIFF_MARGIN_MM = 0.35  # past a cliff's face radius, so its disc clears the edge
-WALL_SLOPE, WALL_GAP_MM = 2.0, 0.25  # steeper than this between two knots: stations this close
+WALL_SLOPE, WALL_GAP_MM = 2.0, 0.15  # steeper than this between two knots: stations this close
 # Intervals are split a little off their middle: parts drawn with round dimensions put faces at round
 # coordinates, and a station exactly on a vertical face reads either side of it.
 SPLIT_FRACTION = 0.5 - 0.0123  # of chord_tol, for the curvature rule
 REACH_RES_MM = 0.25  # where the surface comes into the discs' reach is found to this spacing
+BASIS_SPREAD_MM = 0.3  # three stations at least this far apart predict by their circle (closer: the line of two)
 
 
 class AdaptiveSearch:
@@ -70,6 +74,9 @@ class AdaptiveSearch:
         self._r1, self._r2 = setup.sr_mm, setup.sr_mm - setup.sdd_mm
         self._near = 1.0 - sigma3  # an off read: farther than this fraction of the switching distance
         noise = sigma3 * setup.sr_mm
+        # An off read is surely farther than the switching distance less 3 sigma of its noise.
+        self._aside_cap = max(0.2, min(ASIDE_DOWN_STEP_MM, setup.sr_mm - noise - setup.min_clearance_mm
+                                       - MARGIN_MM - WALL_BESIDE_MM))
         self._read_sigma = setup.repeat_sigma_frac * setup.sr_mm  # one read's scatter of S1's height [mm]
         # Off reads already bound the surface at the switching distance less 3 sigma of the noise.
         self.terrain = Terrain(allowance_mm=self.tol + 0.05)
@@ -239,6 +246,11 @@ class AdaptiveSearch:
 
     # --- one station ---------------------------------------------------------------------------
 
+    def _down_cap(self) -> float:
+        """The longest descent from an off read: sensor 2 leading guards the ground ahead; sensor 1 leading
+        keeps its overshoot within what a wall beside its beam allows."""
+        return MAX_DOWN_STEP_MM if self._bearing(self.obs) == LEAD else self._aside_cap
+
     def _measure(self, start_z: float | None = None) -> Generator[Move, Observation, float | None]:
         """Bracket sensor 1's switching height here from above (the first probe at start_z if the discs
         allow); the knot's z, or None if out of reach."""
@@ -247,7 +259,7 @@ class AdaptiveSearch:
         lo = hi = None  # highest z read on (from above), lowest z read off
         # The first probe is lift above the prediction, the second as far below (no farther than a step
         # sensor 1 may take towards unseen ground).
-        step = min(2.0 * self._lift, MAX_DOWN_STEP_MM if self._bearing(self.obs) == LEAD else ASIDE_DOWN_STEP_MM)
+        step = min(2.0 * self._lift, self._down_cap())
         for _ in range(80):
             if self._guard_wall():
                 yield from self._climb_over_wall()
@@ -283,14 +295,15 @@ class AdaptiveSearch:
                 hi = z
                 if lo is not None and lo >= hi:
                     lo = None
-                if lo is None:  # gallop down (never below the floor)
-                    target = max(z - step, floor)
+                if lo is None:  # gallop down (never below the floor, never more than the cap at once)
+                    cap = self._down_cap()
+                    target = max(z - min(step, cap), floor)
                     to_start = start_z is not None and hi is not None and z > start_z + self.tol
                     if to_start:
                         # Held up on the way here: straight to the start, as far as the floor allows; the
                         # start is kept until reached (each read off lowers the floor), so the bracket
                         # is opened around the prediction rather than galloped into from far above.
-                        target = max(start_z, floor)
+                        target = max(start_z, floor, z - cap)
                         if target <= start_z + 1e-9:
                             start_z = None
                     if target >= z - 1e-6:
@@ -299,7 +312,6 @@ class AdaptiveSearch:
                     yield from self._move(up=target - z)
                     # Sensor 1 leading (sensor 2 aside) overshoots its switching height by at most one
                     # step: a wall beside the beam up to SR - clearance - step stays clear of its disc.
-                    cap = MAX_DOWN_STEP_MM if self._bearing(self.obs) == LEAD else ASIDE_DOWN_STEP_MM
                     if not to_start:  # from the start the first step is the prediction's own width
                         step = min(2.0 * step, cap)
                     continue
@@ -340,7 +352,7 @@ class AdaptiveSearch:
         side = before if before else after[:3][::-1]
         if len(side) >= 3:
             (s0, _), (s1, _), (s2, _) = side[-3:]
-            if abs(s1 - s0) >= 0.5 and abs(s2 - s1) >= 0.5 and abs(s - s2) <= 2.0 * abs(s2 - s0):
+            if abs(s1 - s0) >= BASIS_SPREAD_MM and abs(s2 - s1) >= BASIS_SPREAD_MM and abs(s - s2) <= 2.0 * abs(s2 - s0):
                 return side[-3:]
         return side[-2:]
 

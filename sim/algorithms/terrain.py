@@ -112,7 +112,7 @@ class Terrain:
         best = self._between_measured(x)
         gap = right - left
         ul, ur = self._u[left], self._u[right]
-        if gap <= INTERP_GAP_MM:
+        if gap <= INTERP_GAP_MM and left in self._measured and right in self._measured:
             t = (x - left) / gap
             return min(best, ul + t * (ur - ul) + self.allowance_mm + self._sag(x, gap))
         # Far apart: no higher than the higher of the lowest bounds found within a window on each side.
