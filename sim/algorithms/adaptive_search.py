@@ -481,7 +481,7 @@ class AdaptiveSearch:
         if za is None or zb is not None:
             return False
         u = self.terrain.upper_at(b)
-        reach = self._r1 - self.k.min_clearance_mm - MARGIN_MM - 1.0
+        reach = self._r1 * self._near - self.k.min_clearance_mm - MARGIN_MM - 1.0  # off reads bound at r1 x near
         return u is not None and u <= za - self._r1 - reach
 
     def _interval(self, a: float, b: float, depth: int = 0) -> Generator[Move, Observation, None]:
