@@ -44,6 +44,19 @@ def test_the_300_mm_rail_is_taught_to_its_end_across_its_holes(algorithm):
     assert all("measured" in k for k in knots)
 
 
+@pytest.mark.parametrize("key", list(SAMPLES))
+def test_adaptive_search_teaches_every_cad_part_to_its_end(key):
+    """Holes, pockets and inch parts: no fault (a bound extrapolated over a hole once sent the quill 238 mm up,
+    into its stop), the line taught to its end, most stations measured and right."""
+    doc, _ = taught(key, "adaptive_search")
+    assert doc["fault"] is None, doc["fault"]
+    knots = doc["knots"]
+    assert knots[-1]["s_mm"] - knots[0]["s_mm"] >= doc["params"]["path"]["length_mm"] - 2 * doc["params"]["path"]["margin_mm"] - 1.0
+    measured = [k for k in knots if k["measured"]]
+    assert len(measured) >= 0.6 * len(knots)
+    assert doc["metrics"]["measured_rms_mm"] <= 0.05
+
+
 def test_edge_search_passes_over_small_holes_unmeasured_at_the_surface_height():
     doc, _ = taught("rail_300", "edge_search")
     knots = doc["knots"]

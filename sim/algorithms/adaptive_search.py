@@ -49,6 +49,8 @@ WALL_SLOPE, WALL_GAP_MM = 2.0, 0.15  # steeper than this between two knots: stat
 # coordinates, and a station exactly on a vertical face reads either side of it.
 SPLIT_FRACTION = 0.5 - 0.0123  # of chord_tol, for the curvature rule
 REACH_RES_MM = 0.25  # where the surface comes into the discs' reach is found to this spacing
+MERGE_MM = 0.01  # measured stations closer than this are one station
+PREDICT_SLOPE = 6.0  # (80 deg) the steepest a prediction may climb or fall from the nearest knot
 BASIS_SPREAD_MM = 0.3  # three stations at least this far apart predict by their circle (closer: the line of two)
 
 
@@ -84,6 +86,7 @@ class AdaptiveSearch:
         # switch is surely off again, ready for the next read from above.
         self._reset_mm = setup.sr_mm * setup.hysteresis_frac * (1.0 + sigma3) + noise + 2 * self.tol
         self.obs: Observation | None = None
+        self._ceiling: float | None = None
         self._prev_s1 = False
         self._s2_reads: dict[tuple[float, int], list[tuple[float, bool]]] = {}
         self._results: dict[float, float | None] = {}  # station -> TCP z of its knot (None: unmeasured)
@@ -106,6 +109,8 @@ class AdaptiveSearch:
         """Bounds from the switches read at rest at the pose it commanded."""
         prev = self.obs
         self.obs = obs
+        if prev is None:
+            self._ceiling = obs.z_mm  # the approach height
         s, z = obs.along_mm, obs.z_mm
         if not obs.s1:
             self.terrain.add_upper(s, z - self._r1 * self._near)
@@ -124,6 +129,12 @@ class AdaptiveSearch:
 
     def _move(self, forward: float = 0.0, up: float = 0.0, turn: float = 0.0, mode: str = "probe",
               record: bool = False) -> Generator[Move, Observation, Observation]:
+        # Never above the approach height it started from: the part lies below it, so a bound that asks
+        # for more (a trust extrapolated far) is no reason to drive the quill into its stop.
+        if up > 0.0 and self._ceiling is not None:
+            up = max(0.0, min(up, self._ceiling - self.obs.z_mm))
+        if not (forward or up or turn or record):
+            return self.obs
         obs = yield Move(mode, forward, up, record=record, turn_deg=turn)
         return obs
 
@@ -342,7 +353,12 @@ class AdaptiveSearch:
         """The measured stations (s, h) the contour at s is predicted from: the three nearest before it when
         they are spread, else the two; with fewer than three before it and some after it (measured ahead,
         out of order), the three nearest on both sides; from those after it when none are before."""
-        pts = self.terrain.measured_points()
+        pts = []
+        for p in self.terrain.measured_points():  # one station searched twice (its s a hair apart) is one
+            if pts and p[0] - pts[-1][0] < MERGE_MM:
+                pts[-1] = p
+            else:
+                pts.append(p)
         before = [p for p in pts if p[0] < s - 1e-3]  # keys are rounded to 1e-4
         after = [p for p in pts if p[0] > s + 1e-3]
         if len(before) < 3 and before and after:
@@ -361,7 +377,12 @@ class AdaptiveSearch:
         basis = self._basis(s)
         if not basis:
             return None
-        return _curve_at(basis, s)
+        h, slope = _curve_at(basis, s)
+        # A line through two knots on a face (0.1 mm apart, 12 mm in height) says nothing 2 mm on: no
+        # prediction rises or falls faster than PREDICT_SLOPE from the nearest knot.
+        near = min(basis, key=lambda p: abs(p[0] - s))
+        reach = PREDICT_SLOPE * abs(s - near[0]) + 1.0
+        return min(max(h, near[1] - reach), near[1] + reach), slope
 
     def _miss(self, s: float, h: float) -> float | None:
         """How far the point (s, h) lies from the contour predicted at s, across that contour (in the plane
