@@ -190,3 +190,7 @@ def test_api_teaches_with_adaptive_search(live_client):
     assert {"measured", "bound_min_mm", "bound_max_mm", "bearing_deg"} <= set(d["knots"][-1])
     bad = live_client.post("/api/sessions", json={"path": {"chord_tol_mm": 0.001}})
     assert bad.status_code == 422 and "path.chord_tol_mm" in bad.json()["detail"]
+    # A sensor too short-ranged for the 60 deg rise its disc must clear is refused when the session is made.
+    short = live_client.post("/api/sessions", json={"algorithm": "adaptive_search", "tool": {"sr_mm": 10.0}})
+    assert short.status_code == 422 and "tool.sr_mm" in short.json()["detail"]
+    assert live_client.post("/api/sessions", json={"algorithm": "dual_sensor", "tool": {"sr_mm": 10.0}}).status_code == 201

@@ -9,6 +9,7 @@ import sys
 from pathlib import Path
 
 from sim.algorithms import ALGORITHMS, algorithm_summaries
+from sim.algorithms import Setup, check_algorithm
 from sim.config import SENSOR_PRESETS, ConfigError, PathConfig, Placement, TeachConfig, ToolConfig
 from sim.metrics import PAPER_RESULT, knot_metrics
 from sim.parts.orientation import UP_AXIS_CHOICES
@@ -130,6 +131,7 @@ def prepare_run(args: argparse.Namespace, command: str):
         if args.length_mm is None and workpiece.length_mm != config.path.length_mm:
             config = config.with_changes(path=dataclasses.replace(config.path, length_mm=workpiece.length_mm))
             config.validate()
+        check_algorithm(config.algorithm, Setup.of(config))  # a tool the algorithm cannot work with
     except (ConfigError, ValueError) as e:
         print(f"contour-teach {command}: error: {e}", file=sys.stderr)
         return None

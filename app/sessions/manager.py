@@ -10,6 +10,7 @@ import uuid
 from typing import Any, Callable
 
 from app.parts.geometry import line_of, resolve_line, true_contour_mm
+from sim.algorithms import Setup, check_algorithm
 from sim.config import ConfigError, TeachConfig
 from sim.metrics import knot_metrics
 from sim.engine import Engine
@@ -375,6 +376,7 @@ class SessionManager:
             workpiece = make_builtin(wid, first.placement)
         params = resolve_line(params, workpiece)
         config = TeachConfig.from_dict(params)
+        check_algorithm(config.algorithm, Setup.of(config))  # refused now (422), not when the run starts
         return self.add(params, config, workpiece, speed)
 
     def add(self, params: dict[str, Any], config: TeachConfig, workpiece: Any, speed: float,

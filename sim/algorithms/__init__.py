@@ -21,10 +21,15 @@ def make_algorithm(name: str, setup: Setup) -> Algorithm:
     return ALGORITHMS[name](setup)
 
 
+def check_algorithm(name: str, setup: Setup) -> None:
+    """ConfigError if the algorithm cannot work with this tool (it is built once to ask, which is cheap)."""
+    make_algorithm(name, setup)
+
+
 def algorithm_summaries() -> dict[str, str]:
     """One line per algorithm, for help texts and the page."""
     return {name: cls.summary for name, cls in ALGORITHMS.items()}
 
 
 __all__ = ["ALGORITHMS", "AdaptiveSearch", "Algorithm", "DualSensorLogic", "EdgeSearch", "Move", "Observation", "Setup",
-           "algorithm_summaries", "make_algorithm"]
+           "algorithm_summaries", "check_algorithm", "make_algorithm"]

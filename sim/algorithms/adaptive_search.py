@@ -27,7 +27,8 @@ import math
 from typing import Generator
 
 from sim.algorithms.base import Move, Observation, Setup
-from sim.algorithms.terrain import Terrain
+from sim.algorithms.terrain import TRUST_SLOPE, Terrain
+from sim.errors import ConfigError
 
 MARGIN_MM = 0.15  # kept on top of the clearance over the highest the surface may be
 MIN_HOP_MM = 0.3  # the shortest forward hop on the way to a station
@@ -76,6 +77,14 @@ class AdaptiveSearch:
         self._r1, self._r2 = setup.sr_mm, setup.sr_mm - setup.sdd_mm
         self._near = 1.0 - sigma3  # an off read: farther than this fraction of the switching distance
         noise = sigma3 * setup.sr_mm
+        # Over unseen ground sensor 1 may only come down while its disc clears a 60 deg rise from its beam's
+        # point: with a shorter range than that (plus the clearance) it could measure nothing.
+        need = setup.face_radius_mm * TRUST_SLOPE + setup.min_clearance_mm + MARGIN_MM + self.tol + 0.55
+        if setup.sr_mm - noise < need:
+            raise ConfigError("tool.sr_mm", f"adaptive_search needs sensor 1 to switch at least {need + noise:.1f} mm "
+                                            f"from its face (its {setup.face_radius_mm:g} mm face radius over a 60 deg "
+                                            f"rise, the {setup.min_clearance_mm:g} mm clearance and its margins); "
+                                            f"sr_mm {setup.sr_mm:g} is too short: use a longer range or another algorithm")
         # An off read is surely farther than the switching distance less 3 sigma of its noise.
         self._aside_cap = max(0.2, min(ASIDE_DOWN_STEP_MM, setup.sr_mm - noise - setup.min_clearance_mm
                                        - MARGIN_MM - WALL_BESIDE_MM))
