@@ -90,7 +90,7 @@ class AdaptiveSearch:
                                        - MARGIN_MM - WALL_BESIDE_MM))
         self._read_sigma = setup.repeat_sigma_frac * setup.sr_mm  # one read's scatter of S1's height [mm]
         # Off reads already bound the surface at the switching distance less 3 sigma of the noise.
-        self.terrain = Terrain(allowance_mm=self.tol + 0.05)
+        self.terrain = Terrain(allowance_mm=self.tol + 0.05, measured_noise_mm=noise)
         # The on-to-off edge lies up to hysteresis (+ noise) above the off-to-on one: above it the
         # switch is surely off again, ready for the next read from above.
         self._reset_mm = setup.sr_mm * setup.hysteresis_frac * (1.0 + sigma3) + noise + 2 * self.tol

@@ -2,9 +2,10 @@
 
 An algorithm that keeps its sensor faces clear may only use what it has seen. Every switch read at rest
 bounds the surface at the point under that beam: off means the surface is farther than the switching
-distance (an upper bound on its height), on means nearer (a lower bound). Between two bounded points
-the surface is taken to be no higher than the line between them (close points) or than the higher of
-them (far points); beyond the last point ahead, no higher than a 60 deg rise from it (the trust Table 1
+distance (an upper bound on its height), on means nearer (a lower bound). Between two stations sensor 1
+measured (up to MEASURED_GAP_MM apart) the surface is taken to be no higher than the line between them;
+between other bounded points no higher than the higher of them (a bound next to a measured height may
+hide a cliff's face); beyond the last point ahead, no higher than a 60 deg rise from it (the trust Table 1
 puts in the ground ahead of its leading sensor, made explicit and bounded). An allowance covers the bracket's
 width, the switches' noise and the curvature between samples.
 """
@@ -31,8 +32,11 @@ TRUST_SLOPE = math.tan(math.radians(60.0))
 class Terrain:
     """Upper bounds on the surface height [mm] at points along the line (s from the contour start)."""
 
-    def __init__(self, allowance_mm: float):
+    def __init__(self, allowance_mm: float, measured_noise_mm: float = 0.0):
         self.allowance_mm = allowance_mm
+        # A measured height is as good as the switch's reads: with a noisy switch the surface may lie up to
+        # this much above it (3 sigma of a read), which a bound taken from it allows for.
+        self.measured_noise_mm = measured_noise_mm
         self._xs: list[float] = []  # sorted keys
         self._u: dict[float, float] = {}  # key -> the lowest upper bound seen there
         self._measured: dict[float, float] = {}  # key -> a bracketed height (sensor 1's knots)
@@ -133,7 +137,7 @@ class Terrain:
         gap = s1 - s0
         if gap > MEASURED_GAP_MM or gap <= 0.0:
             return math.inf
-        return h0 + (x - s0) / gap * (h1 - h0) + self.allowance_mm + self._sag(x, gap)
+        return h0 + (x - s0) / gap * (h1 - h0) + self.allowance_mm + self.measured_noise_mm + self._sag(x, gap)
 
     def max_upper(self, a: float, b: float, step_mm: float = 0.5) -> float:
         """The highest the surface may be anywhere on [a, b]."""
