@@ -193,4 +193,5 @@ def test_api_teaches_with_adaptive_search(live_client):
     # A sensor too short-ranged for the 60 deg rise its disc must clear is refused when the session is made.
     short = live_client.post("/api/sessions", json={"algorithm": "adaptive_search", "tool": {"sr_mm": 10.0}})
     assert short.status_code == 422 and "tool.sr_mm" in short.json()["detail"]
-    assert live_client.post("/api/sessions", json={"algorithm": "dual_sensor", "tool": {"sr_mm": 10.0}}).status_code == 201
+    table1 = live_client.post("/api/sessions", json={"algorithm": "dual_sensor", "tool": {"sr_mm": 10.0}})
+    assert table1.status_code == 201

@@ -51,7 +51,8 @@ def test_adaptive_search_teaches_every_cad_part_to_its_end(key):
     doc, _ = taught(key, "adaptive_search")
     assert doc["fault"] is None, doc["fault"]
     knots = doc["knots"]
-    assert knots[-1]["s_mm"] - knots[0]["s_mm"] >= doc["params"]["path"]["length_mm"] - 2 * doc["params"]["path"]["margin_mm"] - 1.0
+    path = doc["params"]["path"]
+    assert knots[-1]["s_mm"] - knots[0]["s_mm"] >= path["length_mm"] - 2 * path["margin_mm"] - 1.0
     measured = [k for k in knots if k["measured"]]
     assert len(measured) >= 0.6 * len(knots)
     assert doc["metrics"]["measured_rms_mm"] <= 0.05

@@ -48,7 +48,7 @@ CLIFF_MARGIN_MM = 0.35  # past a cliff's face radius, so its disc clears the edg
 WALL_SLOPE, WALL_GAP_MM = 2.0, 0.15  # steeper than this between two knots: stations this close
 # Intervals are split a little off their middle: parts drawn with round dimensions put faces at round
 # coordinates, and a station exactly on a vertical face reads either side of it.
-SPLIT_FRACTION = 0.5 - 0.0123  # of chord_tol, for the curvature rule
+SPLIT_FRACTION = 0.5 - 0.0123  # of the interval
 REACH_RES_MM = 0.25  # where the surface comes into the discs' reach is found to this spacing
 MERGE_MM = 0.01  # measured stations closer than this are one station
 PREDICT_SLOPE = 6.0  # (80 deg) the steepest a prediction may climb or fall from the nearest knot
@@ -84,7 +84,8 @@ class AdaptiveSearch:
             raise ConfigError("tool.sr_mm", f"adaptive_search needs sensor 1 to switch at least {need + noise:.1f} mm "
                                             f"from its face (its {setup.face_radius_mm:g} mm face radius over a 60 deg "
                                             f"rise, the {setup.min_clearance_mm:g} mm clearance and its margins); "
-                                            f"sr_mm {setup.sr_mm:g} is too short: use a longer range or another algorithm")
+                                            f"sr_mm {setup.sr_mm:g} is too short: use a longer range or "
+                                            f"another algorithm")
         # An off read is surely farther than the switching distance less 3 sigma of its noise.
         self._aside_cap = max(0.2, min(ASIDE_DOWN_STEP_MM, setup.sr_mm - noise - setup.min_clearance_mm
                                        - MARGIN_MM - WALL_BESIDE_MM))
@@ -330,8 +331,6 @@ class AdaptiveSearch:
                         self._blocked[round(s, 4)] = z
                         return None  # the discs need this height: S1 cannot reach the surface here
                     yield from self._move(up=target - z)
-                    # Sensor 1 leading (sensor 2 aside) overshoots its switching height by at most one
-                    # step: a wall beside the beam up to SR - clearance - step stays clear of its disc.
                     if not to_start:  # from the start the first step is the prediction's own width
                         step = min(2.0 * step, cap)
                     continue
@@ -377,7 +376,8 @@ class AdaptiveSearch:
         side = before if before else after[:3][::-1]
         if len(side) >= 3:
             (s0, _), (s1, _), (s2, _) = side[-3:]
-            if abs(s1 - s0) >= BASIS_SPREAD_MM and abs(s2 - s1) >= BASIS_SPREAD_MM and abs(s - s2) <= 2.0 * abs(s2 - s0):
+            spread = min(abs(s1 - s0), abs(s2 - s1)) >= BASIS_SPREAD_MM
+            if spread and abs(s - s2) <= 2.0 * abs(s2 - s0):
                 return side[-3:]
         return side[-2:]
 
@@ -542,8 +542,8 @@ class AdaptiveSearch:
 
     def _next_spacing(self) -> float:
         """Spacing from the curvature of the last knots: the next station where the chord from the last one
-        has a sagitta of SPACING_SAFETY (noisy: NOISY_SPACING_SAFETY) x chord_tol on the circle through the last three (so a steepening
-        flank gets closer stations in s, its arc length spaced alike)."""
+        has a sagitta of SPACING_SAFETY (noisy switch: NOISY_SPACING_SAFETY) x chord_tol on the circle
+        through the last three (so a steepening flank gets closer stations in s, alike in arc length)."""
         pts = [(q, z - self._r1) for q, z in self._recorded if z is not None][-3:]
         if len(pts) < 3 or pts[1][0] - pts[0][0] < 1e-6 or pts[2][0] - pts[1][0] < 1e-6:
             return FIRST_SPACING_MM

@@ -15,7 +15,7 @@ from __future__ import annotations
 import bisect
 import math
 
-INTERP_GAP_MM = 2.5  # up to this spacing the surface between two points is taken as the line between them
+INTERP_GAP_MM = 2.5  # up to this spacing the bounds at two measured stations are joined by a line
 # Between two stations sensor 1 measured, up to this far apart, the surface is taken as the line between
 # them plus the curvature allowance: the stations were spaced (and split) so that the contour keeps
 # within the chord tolerance of that line.
