@@ -49,7 +49,7 @@ class Terrain:
 
     def add_upper(self, x: float, u: float) -> None:
         k = self._key(x)
-        if any(c < k <= c + w for c, w in self._shadows):
+        if any(c < k < c + w - 1e-6 for c, w in self._shadows):
             return  # read with a disc over a cliff's high side: too high to be useful
         if k not in self._u:
             bisect.insort(self._xs, k)
@@ -68,7 +68,7 @@ class Terrain:
         c = self._key(x)
         bisect.insort(self._cliffs, c)
         self._shadows.append((c, shadow_mm))
-        for k in [k for k in self._xs if c < k <= c + shadow_mm]:
+        for k in [k for k in self._xs if c < k < c + shadow_mm - 1e-6]:
             self._xs.remove(k)
             del self._u[k]
 
