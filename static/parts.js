@@ -5,6 +5,9 @@ let pickWanted = 0;      // clicks still to take from the viewer (2 = start, 1 =
 let pickAfter = 0;       // newest pick already used
 let pickTimer = null;
 let previewTimer = null;
+let placeAsked = 0;      // the newest request for the placing form's figures
+let placeEdited = false; // the user changed a placing field since that request went out
+const PLACE_FIELDS = ["place-units", "place-up_axis", "place-x_mm", "place-y_mm", "place-yaw_deg"];
 
 // --- the list -----------------------------------------------------------------------------------
 
@@ -86,21 +89,27 @@ async function showPlacing(w) {
     renderOffers(null);
     return;
   }
+  const asked = ++placeAsked;
+  placeEdited = false;
   try {
-    fillPlacing(await api("GET", `/api/workpieces/${w.id}`));
+    const d = await api("GET", `/api/workpieces/${w.id}`);
+    // A late answer neither undoes what the user typed meanwhile nor overrides a newer answer.
+    if (asked === placeAsked) fillPlacing(d, placeEdited);
   } catch (e) {
     showError(e.message);
   }
 }
 
-function fillPlacing(d) {
+function fillPlacing(d, keepFields) {
   if (d.id !== $("workpiece_id").value) return;
   $("place-box").hidden = false;
-  $("place-units").value = d.units;
-  $("place-up_axis").value = d.up_axis;
-  $("place-x_mm").value = d.placement.x_mm;
-  $("place-y_mm").value = d.placement.y_mm;
-  $("place-yaw_deg").value = d.placement.yaw_deg;
+  if (!keepFields) {
+    $("place-units").value = d.units;
+    $("place-up_axis").value = d.up_axis;
+    $("place-x_mm").value = d.placement.x_mm;
+    $("place-y_mm").value = d.placement.y_mm;
+    $("place-yaw_deg").value = d.placement.yaw_deg;
+  }
   const [lo, hi] = d.bounds_mm;
   const warn = d.warnings.length ? ` Warnings: ${d.warnings.join("; ")}.` : "";
   $("place-status").textContent = `${d.name}: ${size(d)} as placed (${d.units}, ${d.up_axis} up), top at ` +
@@ -318,6 +327,7 @@ async function pollPicks() {
 function initParts() {
   $("btn-upload").onclick = upload;
   $("btn-place").onclick = placeFromForm;
+  PLACE_FIELDS.forEach((id) => ["input", "change"].forEach((ev) => $(id).addEventListener(ev, () => { placeEdited = true; })));
   $("btn-pick").onclick = startPicking;
   $("workpiece_id").addEventListener("change", onPartChanged);
   ["start_x_mm", "start_y_mm", "end_x_mm", "end_y_mm"].forEach((id) => $(id).addEventListener("input", previewSoon));

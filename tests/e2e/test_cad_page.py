@@ -113,7 +113,9 @@ def test_turn_a_part_and_teach_across_its_holes(base_url, browser, pages):
     page.fill("#place-yaw_deg", "90")
     page.click("#btn-place")
     wait_dims(page, wid, "60×160×8 mm")
-    page.wait_for_function("document.querySelector('#place-yaw_deg').value === '90'")  # the form shows it placed
+    # The placing form has shown the part as placed (its own answer, not just what was typed in it).
+    page.wait_for_function("document.querySelector('#place-status').textContent.includes('60×160×8 mm')")
+    assert page.input_value("#place-yaw_deg") == "90"
     page.fill("#place-yaw_deg", "0")
     page.click("#btn-place")
     wait_dims(page, wid, "160×60×8 mm")
@@ -133,4 +135,40 @@ def test_turn_a_part_and_teach_across_its_holes(base_url, browser, pages):
     assert unmeasured and len(unmeasured) < len(knots)
     assert page.inner_text("#metric-measured-n") == str(len(knots) - len(unmeasured))
     assert page.get_attribute("#plot-contour", "data-unmeasured") == str(len(unmeasured))
+    assert not problems, problems
+
+
+def test_a_late_answer_does_not_undo_what_the_user_typed_in_the_placing_form(base_url, browser, pages):
+    """After placing, the form is filled again from the part's record; if that answer comes after the user typed
+    a turn, the turn they typed is what is placed next (it was once overwritten, and the part not turned)."""
+    problems: list[str] = []
+    page = open_page(base_url, browser, problems, pages)
+    wid = uploaded(page, "plate_holes")
+    wait_dims(page, wid, "160×60×8 mm")
+    page.click("#place-box summary")
+    page.wait_for_function("document.querySelector('#place-status').textContent.includes('160×60×8 mm')")
+    held = []  # the record asked for after the next placing, held back until the user has typed
+
+    def hold(route):
+        if route.request.method == "GET" and not held:
+            held.append(route)
+        else:
+            route.continue_()
+
+    page.route(f"**/api/workpieces/{wid}", hold)
+    page.click("#btn-place")  # placed as it is; the page then asks for the record again
+    for _ in range(200):
+        if held:
+            break
+        page.wait_for_timeout(50)
+    assert held, "the page did not ask for the part's record after placing"
+    page.fill("#place-yaw_deg", "90")
+    held[0].continue_()  # the late answer (yaw 0) arrives after the typing
+    page.wait_for_function("document.querySelector('#upload-status').textContent.startsWith('Placed')",
+                           timeout=20_000)
+    page.wait_for_timeout(300)
+    assert page.input_value("#place-yaw_deg") == "90"
+    page.click("#btn-place")
+    wait_dims(page, wid, "60×160×8 mm")
+    assert httpx.get(f"{base_url}/api/workpieces/{wid}").json()["placement"]["yaw_deg"] == 90.0
     assert not problems, problems
