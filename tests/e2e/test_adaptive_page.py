@@ -7,9 +7,8 @@ import httpx
 import pytest
 
 from sim.parts.steep import steep_mesh_stl
-from tests.e2e.test_cad_page import open_page  # the page without its 3D viewer (its own tests cover it)
 from tests.e2e.test_page import base_url, browser  # noqa: F401  (pytest fixtures)
-from tests.e2e.test_upload_page import pages, upload_in_page  # noqa: F401  (a fixture, the upload through the form)
+from tests.e2e.test_upload_page import open_page, pages, upload_in_page  # noqa: F401  (pages: a fixture)
 
 pytestmark = pytest.mark.browser
 
@@ -86,7 +85,7 @@ def check_plots(page, detail: dict) -> int:
 
 def test_groove_upload_and_semicircle_taught_with_adaptive_search(base_url, browser, pages):
     problems: list[str] = []
-    page = open_page(base_url, browser, problems, pages)
+    page = open_page(base_url, browser, problems, pages, viewer=False)
     # The groove of the issue: R15 cut 15 mm deep across a 40 mm block, 80 mm along the line; as a user's STL.
     wid = upload_in_page(page, "Groove R15", steep_mesh_stl("groove"), "groove.stl")
     assert page.input_value("#length_mm") == "80.0"  # its own line, across the groove

@@ -8,22 +8,9 @@ import pytest
 
 from sim.parts.cad_samples import SAMPLES
 from tests.e2e.test_page import base_url, browser  # noqa: F401  (pytest fixtures)
-from tests.e2e.test_upload_page import pages  # noqa: F401  (a fixture)
+from tests.e2e.test_upload_page import open_page, pages  # noqa: F401  (pages: a fixture)
 
 pytestmark = pytest.mark.browser
-
-
-def open_page(base_url, browser, problems, pages):
-    """The page without its 3D viewer: these tests read the form, the part list and the API, and the
-    viewer's software WebGL (its own tests cover it) starves the page's thread on a loaded 2-core box."""
-    page = browser.new_page(bypass_csp=True, viewport={"width": 1400, "height": 1100})
-    pages.append(page)
-    page.route("**/viser/**", lambda route: route.abort())
-    page.on("pageerror", lambda e: problems.append(f"page error: {e}"))
-    page.on("response", lambda r: problems.append(f"{r.status} {r.url}") if r.status >= 400 else None)
-    page.goto(base_url + "/")
-    page.wait_for_selector("body[data-parts='1']")
-    return page
 
 
 def send(page, key: str) -> None:
@@ -61,7 +48,7 @@ def ours(base_url, key):
 
 def test_inch_part_is_offered_in_inches_and_read_so_in_place(base_url, browser, pages):
     problems: list[str] = []
-    page = open_page(base_url, browser, problems, pages)
+    page = open_page(base_url, browser, problems, pages, viewer=False)
     wid = uploaded(page, "pocket_block_in")
     assert "inches" in page.inner_text("#upload-status")
     wait_dims(page, wid, "5×3×1 mm")  # the 5 x 2.5 x 1.375 in block read as mm
@@ -80,7 +67,7 @@ def test_inch_part_is_offered_in_inches_and_read_so_in_place(base_url, browser, 
 
 def test_y_up_tray_is_too_tall_then_laid_flat(base_url, browser, pages):
     problems: list[str] = []
-    page = open_page(base_url, browser, problems, pages)
+    page = open_page(base_url, browser, problems, pages, viewer=False)
     wid = uploaded(page, "tray_y_up")
     wait_dims(page, wid, "240×16×220 mm")  # on its edge
     assert "tall" in page.inner_text("#upload-status")
@@ -93,7 +80,7 @@ def test_y_up_tray_is_too_tall_then_laid_flat(base_url, browser, pages):
 
 def test_metre_part_refused_in_mm_is_sent_again_in_metres(base_url, browser, pages):
     problems: list[str] = []
-    page = open_page(base_url, browser, problems, pages)
+    page = open_page(base_url, browser, problems, pages, viewer=False)
     send(page, "octagon_pocket_m")
     page.wait_for_selector("#error:not([hidden])")
     assert "too small" in page.inner_text("#error") and "units=m" in page.inner_text("#error")
@@ -106,7 +93,7 @@ def test_metre_part_refused_in_mm_is_sent_again_in_metres(base_url, browser, pag
 
 def test_turn_a_part_and_teach_across_its_holes(base_url, browser, pages):
     problems: list[str] = []
-    page = open_page(base_url, browser, problems, pages)
+    page = open_page(base_url, browser, problems, pages, viewer=False)
     wid = uploaded(page, "plate_holes")
     wait_dims(page, wid, "160×60×8 mm")
     page.click("#place-box summary")
@@ -142,7 +129,7 @@ def test_a_late_answer_does_not_undo_what_the_user_typed_in_the_placing_form(bas
     """After placing, the form is filled again from the part's record; if that answer comes after the user typed
     a turn, the turn they typed is what is placed next (it was once overwritten, and the part not turned)."""
     problems: list[str] = []
-    page = open_page(base_url, browser, problems, pages)
+    page = open_page(base_url, browser, problems, pages, viewer=False)
     wid = uploaded(page, "plate_holes")
     wait_dims(page, wid, "160×60×8 mm")
     page.click("#place-box summary")

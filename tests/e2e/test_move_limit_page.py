@@ -7,21 +7,14 @@ import httpx
 import pytest
 
 from tests.e2e.test_page import base_url, browser  # noqa: F401  (pytest fixtures)
-from tests.e2e.test_upload_page import pages  # noqa: F401  (a fixture)
+from tests.e2e.test_upload_page import open_page, pages  # noqa: F401  (pages: a fixture)
 
 pytestmark = pytest.mark.browser
 
 
 def test_a_tiny_move_limit_gives_a_partial_run_said_in_words(base_url, browser, pages):
     problems: list[str] = []
-    page = browser.new_page(bypass_csp=True, viewport={"width": 1400, "height": 1100})
-    pages.append(page)
-    # Without the 3D viewer: its software WebGL starves the page's thread on a loaded 2-core box.
-    page.route("**/viser/**", lambda route: route.abort())
-    page.on("pageerror", lambda e: problems.append(f"page error: {e}"))
-    page.on("response", lambda r: problems.append(f"{r.status} {r.url}") if r.status >= 400 else None)
-    page.goto(base_url + "/")
-    page.wait_for_selector("body[data-ready='1']")
+    page = open_page(base_url, browser, problems, pages, viewer=False)
     limit = httpx.get(f"{base_url}/api/meta").json()["ranges"]["path.max_moves"]
     field = page.locator("#max_moves")
     assert field.input_value() == ""  # empty = automatic

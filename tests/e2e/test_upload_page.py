@@ -36,9 +36,14 @@ def pages(browser):
         p.close()
 
 
-def open_page(base_url, browser, problems, pages):
+def open_page(base_url, browser, problems, pages, viewer: bool = True):
+    """The page with its parts listed; problems collects its errors and failed responses. viewer=False
+    blocks the 3D viewer, for tests that read the form, the part list and the API: its software WebGL
+    (its own tests cover it) starves the page's thread on a loaded 2-core box."""
     page = browser.new_page(bypass_csp=True, viewport={"width": 1400, "height": 1100})
     pages.append(page)
+    if not viewer:
+        page.route("**/viser/**", lambda route: route.abort())
     page.on("pageerror", lambda e: problems.append(f"page error: {e}"))
     page.on("response", lambda r: problems.append(f"{r.status} {r.url}") if r.status >= 400 else None)
     page.goto(base_url + "/")
