@@ -5,19 +5,26 @@ from __future__ import annotations
 import time
 from collections.abc import Iterator
 from contextlib import contextmanager
-from typing import Any
+from typing import Any, Callable
+
+
+def poll(client, path: str, ok: Callable[[dict], bool], what: str, timeout_s: float, every_s: float = 0.02) -> dict:
+    """GET `path` until `ok` holds for its JSON (returned); AssertionError saying `what` never came, at the timeout."""
+    deadline = time.monotonic() + timeout_s
+    d: dict = {}
+    while time.monotonic() < deadline:
+        d = client.get(path).json()
+        if ok(d):
+            return d
+        time.sleep(every_s)
+    raise AssertionError(f"{path}: {what} within {timeout_s:g} s; last state {d.get('state')}, "
+                         f"progress {d.get('progress')}")
 
 
 def wait_done(client, sid: str, timeout_s: float = 60.0) -> dict:
     """Poll GET /api/sessions/{sid} until it is done, failed or stopped; its detail."""
-    deadline = time.monotonic() + timeout_s
-    d = {"state": "unknown"}
-    while time.monotonic() < deadline:
-        d = client.get(f"/api/sessions/{sid}").json()
-        if d["state"] in ("done", "failed", "stopped"):
-            return d
-        time.sleep(0.02)
-    raise AssertionError(f"session {sid} never finished; last {d['state']}")
+    return poll(client, f"/api/sessions/{sid}", lambda d: d["state"] in ("done", "failed", "stopped"),
+                "never finished", timeout_s)
 
 
 def teach(client, **body) -> dict:

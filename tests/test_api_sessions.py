@@ -12,6 +12,7 @@ from app.main import create_app
 from app.settings import Settings
 from sim.config import TeachConfig
 from sim.teach import TeachSession
+from tests.api_helpers import poll
 
 
 @pytest.fixture
@@ -27,23 +28,13 @@ def create(client, **body):
 
 
 def wait_for(client, sid, states, timeout_s=30.0):
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        d = client.get(f"/api/sessions/{sid}").json()
-        if d["state"] in states:
-            return d
-        time.sleep(0.02)
-    raise AssertionError(f"session {sid} never reached {states}; last {d['state']}")
+    return poll(client, f"/api/sessions/{sid}", lambda d: d["state"] in states, f"never reached {states}",
+                timeout_s)
 
 
 def wait_progress_above(client, sid, value, timeout_s=10.0):
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        d = client.get(f"/api/sessions/{sid}").json()
-        if d["progress"] > value:
-            return d
-        time.sleep(0.02)
-    raise AssertionError(f"progress never passed {value}")
+    return poll(client, f"/api/sessions/{sid}", lambda d: d["progress"] > value, f"progress never passed {value}",
+                timeout_s)
 
 
 def test_health_workpieces_defaults_and_page(client):

@@ -11,19 +11,14 @@ from fastapi.testclient import TestClient
 
 from app.main import create_app
 from app.settings import Settings
-from tests.api_helpers import wait_done
+from tests.api_helpers import poll, wait_done
 
 GRID = {"sdd_mm": [2.0, 4.0], "dx_mm": [5.0, 10.0]}
 
 
 def wait_study(client, sid: str, timeout_s: float = 180.0, until=("done", "failed", "cancelled")) -> dict:
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        d = client.get(f"/api/studies/{sid}").json()
-        if d["state"] in until:
-            return d
-        time.sleep(0.1)
-    raise AssertionError(f"study {sid} never finished; last {d['state']} {d['progress']}")
+    return poll(client, f"/api/studies/{sid}", lambda d: d["state"] in until, f"never reached {until}", timeout_s,
+                every_s=0.1)
 
 
 @pytest.fixture
