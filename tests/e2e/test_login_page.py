@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import time
 
 import httpx
 import pytest
@@ -11,7 +10,7 @@ from app.auth.accounts import Accounts
 from app.store.database import Store
 from tests.auth_helpers import PASSWORD
 from tests.api_helpers import live_server
-from tests.e2e.test_page import _image_stats, browser  # noqa: F401  (browser: a pytest fixture)
+from tests.e2e.test_page import assert_viewer_drew_a_scene, browser  # noqa: F401  (browser: a pytest fixture)
 
 pytestmark = pytest.mark.browser
 
@@ -76,19 +75,7 @@ def test_two_browsers_two_roles(team_url, browser):
     op.wait_for_selector("#state[data-state='done']", timeout=90_000)
 
     # The 3D view drew the arm: the websocket through the proxy took the login.
-    frame = op.frame_locator("#viewer-frame")
-    frame.locator("canvas").first.wait_for(timeout=60_000)
-    box = op.locator("#viewer-frame").bounding_box()
-    clip = {"x": box["x"] + 0.2 * box["width"], "y": box["y"] + 0.35 * box["height"],
-            "width": 0.6 * box["width"], "height": 0.6 * box["height"]}
-    stats = (0.0, 0)
-    deadline = time.monotonic() + 60
-    while time.monotonic() < deadline:
-        stats = _image_stats(op.screenshot(clip=clip))
-        if stats[0] > 12.0 and stats[1] > 300:
-            break
-        time.sleep(0.5)
-    assert stats[0] > 12.0 and stats[1] > 300, f"viewer looks blank: std {stats[0]:.1f}, {stats[1]} colours"
+    assert_viewer_drew_a_scene(op, timeout_s=60)
     op.goto("about:blank")  # two WebGL views at once are too much for a loaded 2-core machine
 
     # The viewer, in another browser (her own cookies), watches but may not start a run: said in words.

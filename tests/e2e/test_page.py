@@ -52,6 +52,26 @@ def _image_stats(png: bytes) -> tuple[float, int]:
     return float(img.std(axis=0).mean()), len(np.unique(img, axis=0))
 
 
+def assert_viewer_drew_a_scene(page, timeout_s: float) -> None:
+    """The viewer's iframe canvas drew a scene, not a blank image. Only the middle of the view is measured:
+    viser's own overlays (notices, panel) sit at the edges and have colour of their own. Measured: viser
+    with no scene (dead websocket) gives std ~6 and ~30 colours there; the table, part and arm give std
+    ~30 and thousands of colours."""
+    frame = page.frame_locator("#viewer-frame")
+    frame.locator("canvas").first.wait_for(timeout=timeout_s * 1000)
+    box = page.locator("#viewer-frame").bounding_box()
+    clip = {"x": box["x"] + 0.2 * box["width"], "y": box["y"] + 0.35 * box["height"],
+            "width": 0.6 * box["width"], "height": 0.6 * box["height"]}
+    stats = (0.0, 0)
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        stats = _image_stats(page.screenshot(clip=clip))
+        if stats[0] > 12.0 and stats[1] > 300:
+            break
+        time.sleep(0.5)
+    assert stats[0] > 12.0 and stats[1] > 300, f"viewer looks blank: pixel std {stats[0]:.1f}, {stats[1]} colours"
+
+
 def test_teach_semicircle_in_the_page(base_url, browser):
     page = browser.new_page(bypass_csp=True, viewport={"width": 1400, "height": 1000})
     problems: list[str] = []
@@ -84,23 +104,7 @@ def test_teach_semicircle_in_the_page(base_url, browser):
     # The sessions list shows it.
     assert page.locator(f"#session-list tr[data-id='{detail['id']}']").count() == 1
 
-    # The viewer: the iframe's canvas drew a scene, not a blank image. Only the middle of the view
-    # is measured: viser's own overlays (notices, panel) sit at the edges and have colour of their
-    # own. Measured: viser with no scene (dead websocket) gives std ~6 and ~30 colours there; the
-    # table, part and arm give std ~30 and thousands of colours.
-    frame = page.frame_locator("#viewer-frame")
-    frame.locator("canvas").first.wait_for(timeout=30_000)
-    box = page.locator("#viewer-frame").bounding_box()
-    clip = {"x": box["x"] + 0.2 * box["width"], "y": box["y"] + 0.35 * box["height"],
-            "width": 0.6 * box["width"], "height": 0.6 * box["height"]}
-    stats = (0.0, 0)
-    deadline = time.monotonic() + 30
-    while time.monotonic() < deadline:
-        stats = _image_stats(page.screenshot(clip=clip))
-        if stats[0] > 12.0 and stats[1] > 300:
-            break
-        time.sleep(0.5)
-    assert stats[0] > 12.0 and stats[1] > 300, f"viewer looks blank: pixel std {stats[0]:.1f}, {stats[1]} colours"
+    assert_viewer_drew_a_scene(page, timeout_s=30)
     assert not problems, problems
 
 
