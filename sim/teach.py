@@ -12,6 +12,7 @@ sim.path.PathDocument. The session is a sim.engine.Engine.
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from typing import Any, Callable
 
 import numpy as np
@@ -45,6 +46,38 @@ def move_budget(config: TeachConfig, approach_z_mm: float, moves_per_station: fl
     return int(math.ceil(MOVE_BUDGET_FACTOR * (approach + stations * moves_per_station)))
 
 
+@dataclass(frozen=True)
+class RestPose:
+    """What the controller held at one pose at rest: the commanded P, the flange pose, HERE and both switches."""
+
+    p: np.ndarray  # P, the TCP in the path frame (commanded)
+    t4m: np.ndarray
+    joints: list[float]
+    tcp_mm: tuple[float, float, float, float]  # measured x, y, z, yaw
+    s1: bool
+    s2: bool
+    volts: tuple[float, float]
+
+    @property
+    def key(self) -> tuple[float, float]:
+        return rest_key(self.p[0, 3], self.p[2, 3])
+
+
+def bearing_of(p: np.ndarray) -> float:
+    """Where sensor 2 points about sensor 1 at P (the TCP in the path frame), relative to travel [deg]."""
+    return math.degrees(math.atan2(p[1, 0], p[0, 0]))
+
+
+def station_key(along_mm: float) -> float:
+    """Sensor 1's station along the line (a turn about sensor 1 keeps it)."""
+    return round(float(along_mm), 6)
+
+
+def rest_key(along_mm: float, z_mm: float) -> tuple[float, float]:
+    """A pose at rest by sensor 1's station and the commanded TCP height (as Move.record_at names it)."""
+    return station_key(along_mm), round(float(z_mm), 6)
+
+
 class TeachSession(RigEngine):
     """One teaching run on the simulated arm (the knot fields: sim.path.Knot)."""
 
@@ -73,6 +106,9 @@ class TeachSession(RigEngine):
         self.algorithm = make_algorithm(config.algorithm, Setup.of(self.config))
         self.max_moves = move_budget(self.config, self.approach_z_mm, self.algorithm.moves_per_station)
         self._reads: dict[float, list[tuple[float, bool]]] = {}  # station -> (commanded z, S1) at rest
+        # Every pose the follow phase came to rest at, by station and height: a knot may be recorded at one
+        # of them later (Move.record_at), as a controller stores a location it saved with HERE.
+        self._rest: dict[tuple[float, float], RestPose] = {}
         self.phase = "start"  # start -> approach -> follow -> done
         self.mode = "approach"
         self.knots: list[Knot] = []
@@ -159,10 +195,24 @@ class TeachSession(RigEngine):
                 self.p[0, 3] + move.forward_mm > self.config.path.margin_mm + self.travel_mm + 1e-9:
             self.phase = "done"
             return None
+        moving = move.forward_mm != 0.0 or move.up_mm != 0.0 or move.turn_deg != 0.0
+        if move.record_at is not None:
+            if moving or not move.record:
+                raise TeachFault("algorithm", f"{self.config.algorithm} asked to record an earlier pose while "
+                                              f"moving (a bug in the algorithm: record_at is a record without motion)")
+            rest = self._rest.get(rest_key(*move.record_at))
+            if rest is None:
+                raise TeachFault("algorithm", f"{self.config.algorithm} asked to record the pose at along "
+                                              f"{move.record_at[0]:.4f} mm, z {move.record_at[1]:.4f} mm, where the "
+                                              f"tool never came to rest (a bug in the algorithm)")
+            self.mode = move.mode
+            return self._record(rest.t4m, move.mode, rest)
         d = travel_drive(self.bearing_deg, move.forward_mm, move.up_mm, move.turn_deg)
-        if move.forward_mm != 0.0 or move.up_mm != 0.0 or move.turn_deg != 0.0:
+        if moving:
             t4m = self._execute(d, move.turn_deg)
             self._read_sensors()
+            rest = self._rest_pose(t4m)
+            self._rest[rest.key] = rest
         else:  # a knot recorded where the tool already is: no motion
             t4m = t4(self.c_wo, self.p, d, self.tool_t)
         self.mode = move.mode
@@ -171,7 +221,7 @@ class TeachSession(RigEngine):
     @property
     def bearing_deg(self) -> float:
         """Where sensor 2 points about sensor 1 now (commanded), relative to travel [deg]."""
-        return math.degrees(math.atan2(self.p[1, 0], self.p[0, 0]))
+        return bearing_of(self.p)
 
     def observation(self) -> Observation:
         """What the controller has now: the switches read at rest and the pose it commanded."""
@@ -191,18 +241,21 @@ class TeachSession(RigEngine):
 
     def _read_sensors(self) -> None:
         s1, _ = self.rig.read_switches()
-        self._reads.setdefault(self._station_key(), []).append((float(self.p[2, 3]), bool(s1)))
+        self._reads.setdefault(station_key(self.p[0, 3]), []).append((float(self.p[2, 3]), bool(s1)))
 
-    def _station_key(self) -> float:
-        """Sensor 1's station along the line (a turn about sensor 1 keeps it)."""
-        return round(float(self.p[0, 3]), 6)
+    def _rest_pose(self, t4m: np.ndarray) -> RestPose:
+        """The pose the arm is at rest at now, as a knot would record it."""
+        x, y, z, yaw = (float(v) for v in self.tcp_pose_mm())
+        return RestPose(p=self.p.copy(), t4m=t4m, joints=[float(v) for v in self.driver.joints()],
+                        tcp_mm=(x, y, z, yaw), s1=bool(self.s1), s2=bool(self.s2),
+                        volts=(self.switches[0].volts, self.switches[1].volts))
 
-    def _station_bracket(self) -> tuple[bool, float | None, float | None]:
-        """(measured, bound_min_mm, bound_max_mm) of the surface under sensor 1 from this station's reads.
+    def _station_bracket(self, p: np.ndarray) -> tuple[bool, float | None, float | None]:
+        """(measured, bound_min_mm, bound_max_mm) of the surface under sensor 1 from the reads at P's station.
 
-        Measured: S1 was read on at the commanded height here and off at most search_tol_mm higher."""
-        reads = self._reads.get(self._station_key(), [])
-        z = float(self.p[2, 3])
+        Measured: S1 was read on at P's commanded height and off at most search_tol_mm higher."""
+        reads = self._reads.get(station_key(p[0, 3]), [])
+        z = float(p[2, 3])
         sr, tol = self.config.tool.sr_mm, self.config.path.search_tol_mm
         on = [h for h, state in reads if state]
         lo = max(on) if on else None
@@ -244,29 +297,30 @@ class TeachSession(RigEngine):
                                           f"({pt[0]:.1f}, {pt[1]:.1f}, {pt[2]:.1f}) mm "
                                           f"(minimum {limit:g} mm); stopped before touching")
 
-    def _record(self, t4m: np.ndarray, mode: str) -> Knot:
+    def _record(self, t4m: np.ndarray, mode: str, rest: RestPose | None = None) -> Knot:
+        """The knot at the pose the arm is at now, or at an earlier pose at rest (`rest`)."""
+        here = rest if rest is not None else self._rest_pose(t4m)
         # The knot's drive transform is the whole motion since the previous knot (one Table-1 move,
         # or a search's forward step and probes): P(i+1) = P(i) D(i+1) holds between knots.
-        d = np.linalg.inv(self._p_knot) @ self.p
-        self._p_knot = self.p.copy()
-        q = self.driver.joints()
-        x, y, z, yaw = (float(v) for v in self.tcp_pose_mm())
-        cmd = pose_of(self.c_wo @ self.p)
+        d = np.linalg.inv(self._p_knot) @ here.p
+        self._p_knot = here.p.copy()
+        x, y, z, yaw = here.tcp_mm
+        cmd = pose_of(self.c_wo @ here.p)
         s, surface, truth, error = self.rig.trace(x, y, z)
         if self.knots:
             prev = self.knots[-1]
             slope, slope_deg = segment_slope(s - prev.s_mm, z - prev.z_mm)
         else:
             slope, slope_deg = 0.0, 0.0
-        measured, bound_min, bound_max = self._station_bracket()
+        measured, bound_min, bound_max = self._station_bracket(here.p)
         knot = Knot(
             i=len(self.knots), s_mm=s, x_mm=x, y_mm=y, z_mm=z, yaw_deg=yaw,
             commanded=Pose(*(float(v) for v in cmd)),
-            joints=[float(v) for v in q],
-            s1=bool(self.s1), s2=bool(self.s2), s1_v=self.switches[0].volts, s2_v=self.switches[1].volts,
-            mode=mode, drive=d.tolist(), t4=t4m.tolist(), slope=slope, slope_deg=slope_deg,
+            joints=list(here.joints),
+            s1=here.s1, s2=here.s2, s1_v=here.volts[0], s2_v=here.volts[1],
+            mode=mode, drive=d.tolist(), t4=here.t4m.tolist(), slope=slope, slope_deg=slope_deg,
             surface_z_mm=surface, truth_z_mm=truth, error_mm=error,
-            measured=measured, bound_min_mm=bound_min, bound_max_mm=bound_max, bearing_deg=self.bearing_deg,
+            measured=measured, bound_min_mm=bound_min, bound_max_mm=bound_max, bearing_deg=bearing_of(here.p),
             t_s=self.time_s,
         )
         self.knots.append(knot)

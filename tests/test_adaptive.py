@@ -42,9 +42,8 @@ def test_ideal_switches_reach_the_goals(part_id):
             assert k["bound_max_mm"] - k["bound_min_mm"] <= TeachConfig().path.search_tol_mm + 1e-6
 
 
-# The issue asks for 2x Table 1's time on the semicircle; with every descent capped so a wall beside the beam
-# stays clear, adaptive_search takes 2.17x (16.05 s of 7.39 s). This guards that figure against regressions.
-TIME_BUDGET_VS_TABLE1 = 2.25
+# The issue's goal: at most 2x Table 1's simulated time on the semicircle (14.19 s of 7.39 s, 1.92x, when set).
+TIME_BUDGET_VS_TABLE1 = 2.0
 
 
 def test_semicircle_simulated_time_stays_within_its_budget_against_table1():

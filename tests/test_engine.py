@@ -6,9 +6,11 @@ import re
 import subprocess
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from sim.config import SENSOR_PRESETS, ConfigError, PhysicsConfig, TeachConfig
+from sim.algorithms import Move
 from sim.engine import Engine
 from sim.errors import EngineFault
 from sim.parts.workpieces import Placement, plate_profile, profile_workpiece
@@ -159,3 +161,54 @@ def test_api_exposes_the_move_limit_and_saves_a_partial_run(live_client):
     assert client.post("/api/sessions", json={"path": {"max_steps": 500}}).json()["params"]["path"] == {"max_steps": 500}
     bad = client.post("/api/sessions", json={"path": {"max_moves": 0}})
     assert bad.status_code == 422 and "max_moves" in bad.json()["detail"]
+
+
+class Scripted:
+    """An algorithm that answers a fixed list of moves (then ends): for the engine's side of the protocol."""
+
+    summary, moves_per_station, drives_approach = "scripted", 20, True
+
+    def __init__(self, moves):
+        self.moves = iter(moves)
+        self.seen = []
+
+    def next_move(self, obs):
+        self.seen.append(obs)
+        return next(self.moves, Move("end", 0.0, 0.0, record=False))
+
+
+def _scripted_session(moves):
+    s = TeachSession(TeachConfig(), workpiece=profile_workpiece("plate", plate_profile(PLATE_MM, 0.0)))
+    s.algorithm = Scripted(moves)
+    return s
+
+
+def test_a_knot_recorded_at_an_earlier_pose_at_rest_is_that_pose_without_moving_there():
+    start, approach_z = TeachConfig().path.margin_mm, _scripted_session([]).approach_z_mm
+    on_plate = PLATE_MM + 14.0  # S1 (SR 15) reads on 14 mm over the plate
+    moves = [Move("probe", 0.0, -30.0, record=False), Move("probe", 0.0, on_plate - (approach_z - 30.0), record=False),
+             Move("probe", 3.0, 2.0, record=False),
+             Move("flat", 0.0, 0.0, record=True, record_at=(start, on_plate)),  # the pose left behind
+             Move("flat", 0.0, 0.0, record=True)]  # and where the tool is now
+    s = _scripted_session(moves)
+    doc = s.run()
+    assert doc["fault"] is None, doc["fault"]
+    assert s.moves == 1 + 3  # the start pose and three motions: recording the earlier pose moved nothing
+    first, second = doc["knots"]
+    assert first["s_mm"] == pytest.approx(start, abs=0.01) and first["z_mm"] == pytest.approx(on_plate, abs=0.01)
+    assert first["s1"] is True and second["s1"] is False  # each knot keeps the switches read at its own pose
+    assert first["measured"] is False  # on there, but never read off just above it
+    assert second["s_mm"] == pytest.approx(start + 3.0, abs=0.01)
+    assert second["z_mm"] == pytest.approx(on_plate + 2.0, abs=0.01)
+    # The chain of drive transforms holds across it: P(i) = P(i-1) D(i), from the approach pose on.
+    assert np.allclose(np.array(first["drive"])[:3, 3], [0.0, 0.0, on_plate - approach_z], atol=1e-9)
+    assert np.allclose(np.array(second["drive"])[:3, 3], [3.0, 0.0, 2.0], atol=1e-9)
+
+
+@pytest.mark.parametrize("bad", [Move("flat", 0.0, 0.0, record=True, record_at=(0.5, 12.345)),
+                                 Move("flat", 1.0, 0.0, record=True, record_at=(0.5, 40.0))])
+def test_recording_a_pose_never_at_rest_or_while_moving_is_a_fault_that_keeps_the_knots(bad):
+    s = _scripted_session([Move("probe", 0.0, -5.0, record=False), Move("flat", 0.0, 0.0, record=True), bad])
+    doc = s.run()
+    assert doc["fault"]["kind"] == "algorithm" and "bug in the algorithm" in doc["fault"]["message"]
+    assert len(doc["knots"]) == 1 and doc["partial"] is True

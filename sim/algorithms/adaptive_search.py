@@ -18,7 +18,8 @@ wherever its face can be brought to SR above the surface with the clearance kept
   leaves the discs' reach is found to REACH_RES_MM; on flat ground the spacing doubles;
 - a station the tool cannot reach with the clearance kept (one face radius past a deep cliff, the
   first millimetre of the paper's semicircle) is recorded as an unmeasured knot with its bound.
-Knots are recorded in order along the line; a station measured out of order is revisited to record it.
+Knots are recorded in order along the line; a station measured out of order is recorded from the pose
+it was at rest at there (Move.record_at), without going back.
 """
 
 from __future__ import annotations
@@ -60,8 +61,8 @@ class AdaptiveSearch:
 
     summary = ("beyond Table 1: brackets sensor 1's height at stations spaced to chord_tol_mm, sensor 2 turned "
                "aside by J4, climbs walls in place, finds cliffs, flags knots out of the tool's reach")
-    # Per SDD of travel: its stations are searched to the tolerance, split at bends and walls and
-    # revisited to record in order; the steep parts take up to ~15 moves per SDD near their walls.
+    # Per SDD of travel: its stations are searched to the tolerance and split at bends and walls; the
+    # steep parts take up to ~15 moves per SDD near their walls.
     moves_per_station = 20
     drives_approach = True  # it searches down from the approach height itself
 
@@ -71,8 +72,11 @@ class AdaptiveSearch:
         # The knot is the bracket's on end, half a bracket below the switching height on average. A noisy
         # switch's errors average out along the path, and that half bracket would remain as a bias of the
         # mean: its bracket is narrowed to half the tolerance (an ideal switch's to the tolerance).
-        self._bracket_mm = self.tol * (0.5 if setup.repeat_sigma_frac > 0.0 else 1.0)
+        self._bracket_mm = self.tol * (0.25 if setup.repeat_sigma_frac > 0.0 else 1.0)
         self._spacing_safety = NOISY_SPACING_SAFETY if setup.repeat_sigma_frac > 0.0 else SPACING_SAFETY
+        # A noisy switch's bounds are looser by its noise, so its discs stay higher and the surface comes into
+        # reach later: that edge is found twice as finely, so the span measured is not shortened further.
+        self._reach_res = REACH_RES_MM * (0.5 if setup.repeat_sigma_frac > 0.0 else 1.0)
         sigma3 = 3.0 * setup.repeat_sigma_frac
         self._r1, self._r2 = setup.sr_mm, setup.sr_mm - setup.sdd_mm
         self._near = 1.0 - sigma3  # an off read: farther than this fraction of the switching distance
@@ -101,6 +105,9 @@ class AdaptiveSearch:
         self._s2_reads: dict[tuple[float, int], list[tuple[float, bool]]] = {}
         self._results: dict[float, float | None] = {}  # station -> TCP z of its knot (None: unmeasured)
         self._blocked: dict[float, float] = {}  # station out of reach -> the TCP z its discs held it at
+        # station -> (along, z) of the pose at rest its knot is (the bracket's on end, or where the discs held
+        # it): recorded from there (Move.record_at) when the tool has moved on, not by going back
+        self._knot_pose: dict[float, tuple[float, float]] = {}
         self._recorded: list[tuple[float, float | None]] = []
         self._spacing = FIRST_SPACING_MM
         self._lift = 1.0  # how far above the predicted height a station's search starts
@@ -324,7 +331,10 @@ class AdaptiveSearch:
                         # Held up on the way here: straight to the start, as far as the floor allows; the
                         # start is kept until reached (each read off lowers the floor), so the bracket
                         # is opened around the prediction rather than galloped into from far above.
-                        target = max(start_z, floor, z - cap)
+                        # Only the step onto the start is capped: S1 is expected to switch there, and a wall
+                        # beside the beam matters only where it may overshoot its switching height. Above
+                        # that the floor (the 60 deg trust over the disc) alone limits the descent.
+                        target = max(start_z, floor, min(z - cap, start_z + cap))
                         if target <= start_z + 1e-9:
                             start_z = None
                     if target >= z - 1e-6:
@@ -348,8 +358,6 @@ class AdaptiveSearch:
         if lo is None:
             return None
         self._bracket_mid = 0.5 * (lo + hi) if hi is not None else lo
-        if abs(self.obs.z_mm - lo) > 1e-9:
-            yield from self._move(up=lo - self.obs.z_mm)
         return lo
 
     def _predict(self, s: float) -> float | None:
@@ -421,6 +429,9 @@ class AdaptiveSearch:
         z_start = self.obs.z_mm if pred is None else pred + self._r1 + self._lift
         yield from self._goto(s, z_start)
         lo = yield from self._measure(None if pred is None else z_start)
+        held = lo if lo is not None else self._blocked.get(key)
+        if held is not None:  # the tool came to rest there at this station
+            self._knot_pose[key] = (self.obs.along_mm, held)
         if lo is not None:
             # The bracket's middle (not its on end, where the knot is) is the unbiased height: predictions
             # from it miss by less.
@@ -434,7 +445,8 @@ class AdaptiveSearch:
     # --- the line ------------------------------------------------------------------------------
 
     def _record(self, s: float) -> Generator[Move, Observation, None]:
-        """Record station s's knot in order (revisiting it if the tool is elsewhere)."""
+        """Record station s's knot in order: from the pose it was at rest at there (the bracket's on end, or
+        where the discs held it), or by going there if it never was."""
         z = self._results[round(s, 4)]
         obs = self.obs
         mode = "flat"
@@ -443,12 +455,17 @@ class AdaptiveSearch:
             dz = z - prev[1]
             mode = "ascend" if dz > 0.25 * max(s - prev[0], 1e-9) else "descend" if dz < -0.25 * max(
                 s - prev[0], 1e-9) else "flat"
-        if abs(obs.along_mm - s) > 1e-9 or (z is not None and abs(obs.z_mm - z) > 1e-9):
-            target = z if z is not None else max(obs.z_mm, self._floor(s, self._bearing(obs)))
-            yield from self._goto(s, target)
-            if z is not None and abs(self.obs.z_mm - z) > 1e-9:
-                yield from self._move(up=z - self.obs.z_mm)
-        yield from self._move(mode=mode if z is not None else "unmeasured", record=True)
+        label = mode if z is not None else "unmeasured"
+        pose = self._knot_pose.get(round(s, 4))
+        if pose is not None and (abs(obs.along_mm - pose[0]) > 1e-9 or abs(obs.z_mm - pose[1]) > 1e-9):
+            yield Move(label, 0.0, 0.0, record=True, record_at=pose)  # where it was at rest: no going back
+        else:
+            if abs(obs.along_mm - s) > 1e-9 or (z is not None and abs(obs.z_mm - z) > 1e-9):
+                target = z if z is not None else max(obs.z_mm, self._floor(s, self._bearing(obs)))
+                yield from self._goto(s, target)
+                if z is not None and abs(self.obs.z_mm - z) > 1e-9:
+                    yield from self._move(up=z - self.obs.z_mm)
+            yield from self._move(mode=label, record=True)
         self._recorded.append((s, z))
         yield from self._settle_bearing()
 
@@ -470,7 +487,7 @@ class AdaptiveSearch:
             return False
         za, zb = self._results[round(a, 4)], self._results[round(b, 4)]
         if (za is None) != (zb is None):  # where the surface comes into reach or leaves it
-            return b - a > REACH_RES_MM
+            return b - a > self._reach_res
         if za is None:
             return False
         miss = self._miss(b, zb - self._r1)
@@ -511,7 +528,10 @@ class AdaptiveSearch:
         if za is None or zb is not None:
             return False
         u = self.terrain.upper_at(b)
-        reach = self._r1 * self._near - self.k.min_clearance_mm - MARGIN_MM - 1.0  # off reads bound at r1 x near
+        # Its disc over a's side holds the tool up to the clearance, the margin and the allowances a bound
+        # from a's measured height carries (its noise too) above a; off reads there bound b at r1 x near below.
+        held = self.k.min_clearance_mm + MARGIN_MM + self.terrain.allowance_mm + self.terrain.measured_noise_mm
+        reach = self._r1 * self._near - held - 1.0
         return u is not None and u <= za - self._r1 - reach
 
     def _interval(self, a: float, b: float, depth: int = 0) -> Generator[Move, Observation, None]:
@@ -548,7 +568,12 @@ class AdaptiveSearch:
         if len(pts) < 3 or pts[1][0] - pts[0][0] < 1e-6 or pts[2][0] - pts[1][0] < 1e-6:
             return FIRST_SPACING_MM
         last = pts[2][0] - pts[1][0]
-        circle = _circle_through(pts)
+        (s0, h0), (s1, h1), (s2, h2) = pts
+        bend = abs((s2 - s0) * (h1 - h0) - (s1 - s0) * (h2 - h0)) / math.hypot(s2 - s0, h2 - h0)
+        # A noisy switch's knots scatter by its read noise: three of them close together bend by that much
+        # on flat ground, and a circle through them would keep the stations that close. A bend within
+        # 2 sigma of a read is no bend.
+        circle = _circle_through(pts) if bend > 2.0 * self._read_sigma else None
         spacing = MAX_SPACING_MM
         if circle is not None:
             cx, cy, r = circle

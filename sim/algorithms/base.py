@@ -61,13 +61,17 @@ class Move:
     """One move of the follow phase, in the path frame: forward along travel, up (negative = down) [mm],
     and a turn of the tool about sensor 1 (J4) [deg].
 
-    record: the pose reached is a knot (Table 1 records every move; a search records only its result)."""
+    record: the pose reached is a knot (Table 1 records every move; a search records only its result).
+    record_at: (along_mm, z_mm) of an earlier pose the tool came to rest at, recorded as the knot instead
+    (with record, and no motion): a controller stores the location it saved there, as V+ does with HERE,
+    so a search that measured stations ahead records them in order without going back."""
 
     mode: str  # descend | flat | ascend (the knot's label), or probe for an unrecorded search move
     forward_mm: float
     up_mm: float
     record: bool = True
     turn_deg: float = 0.0
+    record_at: tuple[float, float] | None = None
 
 
 class Algorithm(Protocol):
