@@ -182,13 +182,13 @@ class TeachSession(RigEngine):
         if self.phase == "approach":
             if self.s1 or self.s2:  # already in range at the approach height
                 self.phase = "follow"
-                return self._record(t4(self.c_wo, self.p, np.eye(4), self.tool_t), "approach")
+                return self._record("approach", self._rest_pose(t4(self.c_wo, self.p, np.eye(4), self.tool_t)))
             d = drive_transform(0.0, -self.step_mm)
             t4m = self._execute(d)
             self._read_sensors()
             if self.s1 or self.s2:
                 self.phase = "follow"
-                return self._record(t4m, "approach")
+                return self._record("approach", self._rest_pose(t4m))
             return None
         move = self.algorithm.next_move(self.observation())
         if move.mode == "end" or move.forward_mm > 0.0 and \
@@ -206,7 +206,7 @@ class TeachSession(RigEngine):
                                               f"{move.record_at[0]:.4f} mm, z {move.record_at[1]:.4f} mm, where the "
                                               f"tool never came to rest (a bug in the algorithm)")
             self.mode = move.mode
-            return self._record(rest.t4m, move.mode, rest)
+            return self._record(move.mode, rest)
         d = travel_drive(self.bearing_deg, move.forward_mm, move.up_mm, move.turn_deg)
         if moving:
             t4m = self._execute(d, move.turn_deg)
@@ -216,7 +216,7 @@ class TeachSession(RigEngine):
         else:  # a knot recorded where the tool already is: no motion
             t4m = t4(self.c_wo, self.p, d, self.tool_t)
         self.mode = move.mode
-        return self._record(t4m, move.mode) if move.record else None
+        return self._record(move.mode, self._rest_pose(t4m)) if move.record else None
 
     @property
     def bearing_deg(self) -> float:
@@ -297,9 +297,8 @@ class TeachSession(RigEngine):
                                           f"({pt[0]:.1f}, {pt[1]:.1f}, {pt[2]:.1f}) mm "
                                           f"(minimum {limit:g} mm); stopped before touching")
 
-    def _record(self, t4m: np.ndarray, mode: str, rest: RestPose | None = None) -> Knot:
-        """The knot at the pose the arm is at now, or at an earlier pose at rest (`rest`)."""
-        here = rest if rest is not None else self._rest_pose(t4m)
+    def _record(self, mode: str, here: RestPose) -> Knot:
+        """The knot at a pose at rest: where the arm is now, or an earlier one (Move.record_at)."""
         # The knot's drive transform is the whole motion since the previous knot (one Table-1 move,
         # or a search's forward step and probes): P(i+1) = P(i) D(i+1) holds between knots.
         d = np.linalg.inv(self._p_knot) @ here.p

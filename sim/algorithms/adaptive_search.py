@@ -15,7 +15,8 @@ wherever its face can be brought to SR above the surface with the clearance kept
   three knots has a sagitta within chord_tol_mm; a station that lies off the circle the knots predicted
   (measured across it, not in height) or whose chord bends too much is halved until it does not (or the
   stations are search_tol_mm apart), which also finds edges and cliffs; where the surface comes into or
-  leaves the discs' reach is found to REACH_RES_MM; on flat ground the spacing doubles;
+  leaves the discs' reach is found to REACH_RES_MM (half that with a noisy switch); on flat ground the
+  spacing doubles;
 - a station the tool cannot reach with the clearance kept (one face radius past a deep cliff, the
   first millimetre of the paper's semicircle) is recorded as an unmeasured knot with its bound.
 Knots are recorded in order along the line; a station measured out of order is recorded from the pose
@@ -71,7 +72,8 @@ class AdaptiveSearch:
         self.tol = setup.search_tol_mm
         # The knot is the bracket's on end, half a bracket below the switching height on average. A noisy
         # switch's errors average out along the path, and that half bracket would remain as a bias of the
-        # mean: its bracket is narrowed to half the tolerance (an ideal switch's to the tolerance).
+        # mean: its bracket is narrowed to a quarter of the tolerance (an ideal switch's to the tolerance):
+        # half of it left a mean error of +0.018 mm over 10 draws on the semicircle, a quarter +0.003.
         self._bracket_mm = self.tol * (0.25 if setup.repeat_sigma_frac > 0.0 else 1.0)
         self._spacing_safety = NOISY_SPACING_SAFETY if setup.repeat_sigma_frac > 0.0 else SPACING_SAFETY
         # A noisy switch's bounds are looser by its noise, so its discs stay higher and the surface comes into
