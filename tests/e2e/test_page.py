@@ -23,6 +23,13 @@ CHROMIUM_ARGS = ["--no-sandbox", "--use-gl=swiftshader", "--enable-unsafe-swifts
                  "--no-first-run"]
 
 
+def block_viewer(page) -> None:
+    """Keep the 3D viewer out of a page whose test reads the form, the lists and the API. Its software
+    WebGL runs in the page's own renderer (the viewer's iframe is same-origin) and starves the page's
+    thread on a 2-core box: with Debian's Chromium 156 a click or a wait timed out behind it."""
+    page.route("**/viser/**", lambda route: route.abort())
+
+
 @pytest.fixture(scope="module")
 def base_url(tmp_path_factory):
     with live_server(tmp_path_factory.mktemp("data")) as (url, _):
@@ -110,6 +117,7 @@ def test_teach_semicircle_in_the_page(base_url, browser):
 
 def test_api_errors_appear_in_words(base_url, browser):
     page = browser.new_page(bypass_csp=True)
+    block_viewer(page)  # the form and its error in words only
     page.goto(base_url + "/")
     page.wait_for_selector("body[data-ready='1']")
     page.fill("#sdd_mm", "9")

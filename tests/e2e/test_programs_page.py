@@ -11,7 +11,7 @@ import httpx
 import pytest
 
 # The same real server and browser as the page test (module-scoped there, so this module gets its own).
-from tests.e2e.test_page import base_url, browser  # noqa: F401  (pytest fixtures)
+from tests.e2e.test_page import base_url, block_viewer, browser  # noqa: F401  (pytest fixtures)
 
 pytestmark = pytest.mark.browser
 
@@ -181,6 +181,7 @@ def test_save_list_rename_download_playback_import_delete(base_url, browser, tmp
 def test_list_pages_and_save_refusal_in_words(base_url, browser):  # noqa: F811
     """Past one page the pager moves through `total`; a Save the API refuses says why."""
     page = browser.new_page(bypass_csp=True, viewport={"width": 1400, "height": 1000})
+    block_viewer(page)  # the lists, a playback's figures and the API's words only
     page.goto(base_url + "/")
     page.wait_for_selector("body[data-programs-ready='1']")
     doc = {"format": "contour-teach/path@1",

@@ -14,7 +14,7 @@ import pytest
 from app.viewer.camera import CameraPose, project_px
 from sim.parts.workpieces import extrude_profile
 # The same real server and browser as the page test (module-scoped there, so this module gets its own).
-from tests.e2e.test_page import base_url, browser  # noqa: F401  (pytest fixtures)
+from tests.e2e.test_page import base_url, block_viewer, browser  # noqa: F401  (pytest fixtures)
 
 pytestmark = pytest.mark.browser
 
@@ -43,7 +43,7 @@ def open_page(base_url, browser, problems, pages, viewer: bool = True):
     page = browser.new_page(bypass_csp=True, viewport={"width": 1400, "height": 1100})
     pages.append(page)
     if not viewer:
-        page.route("**/viser/**", lambda route: route.abort())
+        block_viewer(page)
     page.on("pageerror", lambda e: problems.append(f"page error: {e}"))
     page.on("response", lambda r: problems.append(f"{r.status} {r.url}") if r.status >= 400 else None)
     page.goto(base_url + "/")
