@@ -1,4 +1,4 @@
-"""One rig, one engine protocol: both engines over sim.rig.Rig, the move limit that scales, partial runs kept."""
+"""One rig, one engine protocol: both engines over sim.rig.Rig, the move limit that scales, partial runs kept, knots from earlier poses at rest."""
 
 import dataclasses
 import json
@@ -9,8 +9,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from sim.config import SENSOR_PRESETS, ConfigError, PhysicsConfig, TeachConfig
 from sim.algorithms import Move
+from sim.config import SENSOR_PRESETS, ConfigError, PhysicsConfig, TeachConfig
 from sim.engine import Engine
 from sim.errors import EngineFault
 from sim.parts.workpieces import Placement, plate_profile, profile_workpiece
@@ -170,10 +170,8 @@ class Scripted:
 
     def __init__(self, moves):
         self.moves = iter(moves)
-        self.seen = []
 
     def next_move(self, obs):
-        self.seen.append(obs)
         return next(self.moves, Move("end", 0.0, 0.0, record=False))
 
 
