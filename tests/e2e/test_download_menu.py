@@ -9,7 +9,7 @@ import pytest
 
 from sim.config import PathConfig, TeachConfig
 from sim.teach import TeachSession
-from tests.e2e.test_page import base_url, browser  # noqa: F401  (pytest fixtures)
+from tests.e2e.test_page import base_url, block_viewer, browser  # noqa: F401  (pytest fixtures)
 
 pytestmark = pytest.mark.browser
 
@@ -22,6 +22,7 @@ def test_download_menu_lists_every_format_and_a_v2_imports(base_url, browser):  
     pid = r.json()["id"]
     formats = httpx.get(f"{base_url}/api/meta").json()["export_formats"]
     page = browser.new_page(bypass_csp=True, viewport={"width": 1400, "height": 1000})
+    block_viewer(page)  # the programs list and its links only
     problems: list[str] = []
     page.on("pageerror", lambda e: problems.append(f"page error: {e}"))
     page.goto(base_url + "/")

@@ -41,6 +41,7 @@ def expect_error(page, *words):
 
 def test_save_list_rename_download_playback_import_delete(base_url, browser, tmp_path):  # noqa: F811
     page = browser.new_page(bypass_csp=True, viewport={"width": 1400, "height": 1000})
+    block_viewer(page)  # the programs list, its files and a playback's figures only
     problems: list[str] = []
     expected_refusals: list[str] = []  # URLs this test provokes a 4xx from on purpose
     page.on("pageerror", lambda e: problems.append(f"page error: {e}"))

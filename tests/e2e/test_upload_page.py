@@ -81,7 +81,7 @@ def teach_and_check(page, base_url, wid):
 
 def test_upload_choose_type_a_line_and_teach(base_url, browser, pages):
     problems: list[str] = []
-    page = open_page(base_url, browser, problems, pages)
+    page = open_page(base_url, browser, problems, pages, viewer=False)  # the line typed, not clicked in 3D
     wid = upload_in_page(page, "Groove block", groove_stl())
     listed = {w["id"]: w for w in httpx.get(f"{base_url}/api/workpieces").json()}
     assert listed[wid]["name"] == "Groove block"
@@ -112,7 +112,7 @@ def test_upload_choose_type_a_line_and_teach(base_url, browser, pages):
 
 def test_refused_upload_is_shown_in_words(base_url, browser, pages):
     problems: list[str] = []
-    page = open_page(base_url, browser, problems, pages)
+    page = open_page(base_url, browser, problems, pages, viewer=False)
     page.click("#upload-box summary")
     page.set_input_files("#upload-file", files=[{"name": "part.zip", "mimeType": "application/zip",
                                                   "buffer": b"PK\x03\x04" + b"\0" * 100}])
