@@ -211,12 +211,12 @@ class TeachSession(RigEngine):
         if moving:
             t4m = self._execute(d, move.turn_deg)
             self._read_sensors()
-            rest = self._rest_pose(t4m)
-            self._rest[rest.key] = rest
-        else:  # a knot recorded where the tool already is: no motion
-            t4m = t4(self.c_wo, self.p, d, self.tool_t)
+            here = self._rest_pose(t4m)
+            self._rest[here.key] = here
+        elif move.record:  # a knot recorded where the tool already is: no motion
+            here = self._rest_pose(t4(self.c_wo, self.p, d, self.tool_t))
         self.mode = move.mode
-        return self._record(move.mode, self._rest_pose(t4m)) if move.record else None
+        return self._record(move.mode, here) if move.record else None
 
     @property
     def bearing_deg(self) -> float:
